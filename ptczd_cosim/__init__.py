@@ -7,8 +7,7 @@ Heterogeneous Continuum Robots*. Importing it does no work: submodules load on f
 
 from __future__ import annotations
 
-import importlib
-
+from ._lazy import lazy_exports
 from ._version import __version__
 
 __all__ = [
@@ -27,13 +26,10 @@ _LAZY = {
     "convergence_speed": "ptczd_cosim.ptczd",
     "settling_time": "ptczd_cosim.ptczd",
     "exact_trajectory": "ptczd_cosim.ptczd",
-    "Block": "ptczd_cosim.block",
-    "Variable": "ptczd_cosim.block",
+    "Block": "ptczd_cosim.blocks.base",
+    "Variable": "ptczd_cosim.blocks.base",
     "PtczdError": "ptczd_cosim.errors",
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -1,7 +1,7 @@
 """The PTCZD controller block: J_A(0) probing, state estimator (eq. 15), IK solver (eq. 20).
 
 The paper's control system (Sec. III-B to III-D) as one discrete-time
-:class:`~ptczd_cosim.block.Block` with an explicit state, written once in CasADi. Python
+:class:`~ptczd_cosim.blocks.base.Block` with an explicit state, written once in CasADi. Python
 evaluates it directly (:meth:`Block.simulate`, :meth:`Block.step`); :mod:`ptczd_cosim.fmu`
 compiles the same functions to C. The controller is model-free: it sees only the reference,
 the measured tip position and its first two time derivatives, and its own actuator commands.
@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .block import Block, Variable, matrix_variables, vector_variables
+from .blocks.base import Block, Variable, matrix_variables, vector_variables
 from .ptczd import activation, check_p, convergence_speed
 
 __all__ = [

@@ -22,15 +22,14 @@ import csv
 import hashlib
 import json
 import math
-import os
-import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write
 from ._version import __version__
 from .errors import SimulationError
 
@@ -150,15 +149,6 @@ def _input_hash(run: PaperRun, models_dir: Path, fmu_dir: Path) -> str:
     return _sha256_bytes(*parts)
 
 
-def _atomic_write(path: Path, write: Callable[[str], None], suffix: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _signals(res, names):
@@ -220,8 +210,8 @@ def _execute(run: PaperRun, models_dir: Path, fmu_dir: Path, out: Path) -> RunOu
         npz_path.name if run.keep_signals else None)
     if run.keep_signals:
         sig = _signals(res, ["time", *_record_names()])
-        _atomic_write(npz_path, lambda p: np.savez_compressed(p, **sig), ".npz")
-    _atomic_write(meta_path, lambda p: Path(p).write_text(
+        atomic_write(npz_path, lambda p: np.savez_compressed(p, **sig), ".npz")
+    atomic_write(meta_path, lambda p: Path(p).write_text(
         json.dumps(asdict(outcome), indent=1, default=_json_default)), ".json")
     return outcome
 
@@ -284,7 +274,7 @@ def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object
             w.writerow(header)
             w.writerows(rows)
 
-    _atomic_write(path, write, ".csv")
+    atomic_write(path, write, ".csv")
 
 
 #: Table I of Tan, Yu and Huang (steady-state tracking error of the CDR task), m
@@ -441,7 +431,7 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, fmu_dir: Path, seed
         for name, entry in sorted(data.items()):
             lines.append(f"| {name} | `{str(entry.get('source_hash', ''))[:12]}` | "
                          f"`{entry.get('guid', '')}` | {entry.get('compiler', '')} |")
-    _atomic_write(out / "report.md", lambda p: Path(p).write_text("\n".join(lines) + "\n"),
+    atomic_write(out / "report.md", lambda p: Path(p).write_text("\n".join(lines) + "\n"),
                   ".md")
 
 

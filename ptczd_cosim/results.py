@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write, atomic_write_text
+
 __all__ = ["SimulationResult", "csv_name", "from_csv_name"]
 
 _STATUSES = ("completed", "stopped")
@@ -113,8 +115,7 @@ class SimulationResult:
         cols = [self.data[n] for n in names]
         for i in range(len(self.data)):
             lines.append(",".join(repr(float(c[i])) for c in cols))
-        path.write_text("\n".join(lines) + "\n")
-        return path
+        return atomic_write_text(path, "\n".join(lines) + "\n")
 
     @classmethod
     def from_csv(cls, path: str | Path, units: Mapping[str, str] | None = None) -> SimulationResult:
@@ -131,16 +132,16 @@ class SimulationResult:
     def to_npz(self, path: str | Path) -> Path:
         """Write the result as NPZ (arrays plus JSON units, metadata and status)."""
         path = Path(path)
-        np.savez(
-            path,
-            data=self.data,
-            units=np.array(json.dumps(dict(self.units))),
-            metadata=np.array(json.dumps(dict(self.metadata), default=str)),
-            status=np.array(self.status),
-            reason=np.array(self.reason or ""),
-            stop_time=np.array(self.stop_time),
-        )
-        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        final = path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        arrays = {
+            "data": self.data,
+            "units": np.array(json.dumps(dict(self.units))),
+            "metadata": np.array(json.dumps(dict(self.metadata), default=str)),
+            "status": np.array(self.status),
+            "reason": np.array(self.reason or ""),
+            "stop_time": np.array(self.stop_time),
+        }
+        return atomic_write(final, lambda tmp: np.savez(tmp, **arrays), suffix=".npz")
 
     @classmethod
     def from_npz(cls, path: str | Path) -> SimulationResult:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write
 from .controller import probing_duration
 from .errors import ModelError
 
@@ -513,8 +514,6 @@ def pack_scenario(name: str, models_dir: str | Path = "models",
     """Pack ``models/<name>.ssd`` with its parameter set and FMUs into ``fmus/<name>.ssp``
     (sources ``resources/<fmu>.fmu``); written to a temporary name and renamed, so a partial
     archive never stands under the final name."""
-    import os
-    import tempfile
 
     from .fmu.build import ensure_fmu
     from .ssp import SystemStructure, read_ssd, write_ssp
@@ -533,15 +532,7 @@ def pack_scenario(name: str, models_dir: str | Path = "models",
                              structure.parameter_bindings, structure.default_experiment,
                              structure.system_name, structure.description)
     target = Path(fmu_dir) / f"{name}.ssp"
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".ssp", dir=fmu_dir)
-    os.close(fd)
-    try:
-        write_ssp(packed, tmp, fmus)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return target
+    return atomic_write(target, lambda tmp: write_ssp(packed, tmp, fmus), suffix=".ssp")
 
 
 # ------------------------------------------------------------------------------ workspace

@@ -47,12 +47,13 @@ import time
 import tomllib
 import traceback
 from collections import OrderedDict
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write
 from .errors import PtczdError
 
 __all__ = [
@@ -710,15 +711,6 @@ def _lookup(values: Mapping[str, Mapping[str, float]], name: str) -> float:
 
 
 # ---------------------------------------------------------------------------------- files
-def _atomic_write(path: Path, write: Callable[[Path], object], suffix: str = "") -> None:
-    """``write(tmp)`` to a temporary name in ``path``'s folder, then move it to ``path``."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp{suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def _record_path(out: Path, run_id: str, ext: str) -> Path:
@@ -747,7 +739,7 @@ def _store(out: Path, run: RunSpec, res: Mapping[str, object]) -> dict:
     result = res.get("result")
     if result is not None:
         path = _record_path(out, run.run_id, "npz")
-        _atomic_write(path, result.to_npz, suffix=".npz")
+        atomic_write(path, result.to_npz, suffix=".npz")
         npz = path.name
     rec = {
         "format": RUN_FORMAT,
@@ -766,7 +758,7 @@ def _store(out: Path, run: RunSpec, res: Mapping[str, object]) -> dict:
         "worker_runs": res.get("worker_runs"),
     }
     text = json.dumps(rec, indent=1, allow_nan=True)
-    _atomic_write(_record_path(out, run.run_id, "json"), lambda p: p.write_text(text))
+    atomic_write(_record_path(out, run.run_id, "json"), lambda p: p.write_text(text))
     return rec
 
 
@@ -803,14 +795,14 @@ def _write_summary(
                 )
 
     path = out / "summary.csv"
-    _atomic_write(path, write_csv)
+    atomic_write(path, write_csv)
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
         return path
     table = pa.table({c: [row.get(c) for row in rows] for c in cols})
-    _atomic_write(out / "summary.parquet", lambda p: pq.write_table(table, p))
+    atomic_write(out / "summary.parquet", lambda p: pq.write_table(table, p))
     return path
 
 
@@ -949,7 +941,7 @@ def run_sweep(
         stale.unlink()
     runs = plan_runs(spec)
     spec_text = json.dumps(spec.to_dict(), indent=1)
-    _atomic_write(out / "spec.json", lambda p: p.write_text(spec_text))
+    atomic_write(out / "spec.json", lambda p: p.write_text(spec_text))
     records: list[dict | None] = read_records(out, runs)
     pending = [r for r, rec in zip(runs, records, strict=True) if rec is None]
     skipped = len(runs) - len(pending)

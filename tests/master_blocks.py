@@ -1,6 +1,6 @@
 """Small blocks (CasADi) the master's tests export as FMUs and whose behaviour has a closed form.
 
-Each builder returns a :class:`~ptczd_cosim.block.Block`; the tests export it with
+Each builder returns a :class:`~ptczd_cosim.blocks.base.Block`; the tests export it with
 :func:`ptczd_cosim.fmu.export_fmu` (the project's own FMU path).
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import casadi as ca
 import pytest
 
-from ptczd_cosim.block import Block, Variable
+from ptczd_cosim.blocks.base import Block, Variable
 
 __all__ = [
     "ramp",

@@ -28,7 +28,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
-from ptczd_cosim.block import Block, Variable, vector_variables
+from ptczd_cosim.blocks.base import Block, Variable, vector_variables
 from ptczd_cosim.blocks.reference import ReferenceParams, build_reference
 from ptczd_cosim.blocks.sensor import SensorParams, build_sensor
 from ptczd_cosim.errors import ExportError

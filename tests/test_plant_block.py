@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ptczd_cosim.block import Block
+from ptczd_cosim.blocks.base import Block
 from ptczd_cosim.errors import ModelError
 from ptczd_cosim.plants import build_cdr, build_ctr
 from ptczd_cosim.plants.actuators import actuator_dynamics, make_actuator

@@ -16,7 +16,6 @@ from ptczd_cosim.sweep import (
     METRIC_SIGNALS,
     Sample,
     SweepSpec,
-    _atomic_write,
     evaluate_expression,
     load_spec,
     plan_runs,
@@ -156,18 +155,6 @@ def test_half_written_record_is_rerun(serial, tmp_path):
     assert not list((out / "runs").glob(".*tmp*"))
     # the same runs as the serial NPZ sweep (other output, so other run ids): same metrics
     assert [r["metrics"] for r in again.records] == [r["metrics"] for r in serial.records]
-
-
-def test_atomic_write_leaves_nothing_on_failure(tmp_path):
-    target = tmp_path / "x.json"
-
-    def broken(p):
-        p.write_text("{half")
-        raise RuntimeError("interrupted")
-
-    with pytest.raises(RuntimeError):
-        _atomic_write(target, broken)
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_reset_and_rerun_is_bit_identical_to_a_fresh_load():

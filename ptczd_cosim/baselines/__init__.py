@@ -1,7 +1,7 @@
 """Comparison controllers of the paper's Sec. IV-A-4 on the PTCZD controller's block interface.
 
 ``build_oznd`` (original zeroing neurodynamics, Tan et al. 2021) and ``build_akf`` (adaptive
-Kalman filter, Li et al. 2018) return :class:`~ptczd_cosim.block.Block` objects with the ports,
+Kalman filter, Li et al. 2018) return :class:`~ptczd_cosim.blocks.base.Block` objects with the ports,
 probing phase and guards of :func:`ptczd_cosim.controller.build_controller`; their gains come
 from :func:`design_gains`, the one procedure used for all three methods. Importing this package
 does no work; the submodules load on first use.
@@ -9,7 +9,7 @@ does no work; the submodules load on first use.
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 __all__ = ["build_oznd", "OzndParams", "build_akf", "AkfParams", "design_gains"]
 
@@ -22,7 +22,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim.baselines' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

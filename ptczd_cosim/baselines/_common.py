@@ -1,6 +1,6 @@
 """What the comparison controllers share with the PTCZD controller: the block interface, the
 J_A(0) probing phase, the sampled-data IK step and the guards (all from
-:mod:`ptczd_cosim.controller`), assembled into a :class:`~ptczd_cosim.block.Block` around a
+:mod:`ptczd_cosim.controller`), assembled into a :class:`~ptczd_cosim.blocks.base.Block` around a
 method's own estimator and IK feedback law.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..block import Block
+from ..blocks.base import Block
 from ..controller import (
     _STATUS_HEAD,
     _STATUS_TAIL,
@@ -106,7 +106,7 @@ class Method:
 
 
 def assemble(method: Method, params: SharedParams, m: int, n: int, substeps: int) -> Block:
-    """The :class:`~ptczd_cosim.block.Block` of ``method`` on the PTCZD controller's interface:
+    """The :class:`~ptczd_cosim.blocks.base.Block` of ``method`` on the PTCZD controller's interface:
     probing phase, then each step the method's estimator, then the shared IK step with the
     method's feedback law."""
     if (params.m, params.n) != (m, n):

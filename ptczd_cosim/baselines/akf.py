@@ -1,6 +1,6 @@
 """AKF: adaptive-Kalman-filter Jacobian estimation with pseudo-inverse control (Sec. IV-A-4).
 
-The method of Li et al. [1] (ref. [13] of the paper) as a :class:`~ptczd_cosim.block.Block` on
+The method of Li et al. [1] (ref. [13] of the paper) as a :class:`~ptczd_cosim.blocks.base.Block` on
 the interface of the PTCZD controller (:mod:`ptczd_cosim.controller`): the same J_A(0) probing
 phase and guards, then once per control period of length ``h``:
 
@@ -62,7 +62,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..block import Block, Variable
+from ..blocks.base import Block, Variable
 from ._common import Method, SharedParams, StepContext, assemble
 from .gains import design_gains
 

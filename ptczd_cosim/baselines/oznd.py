@@ -1,7 +1,7 @@
 """OZND: the original zeroing-neurodynamics controller the paper compares against (Sec. IV-A-4).
 
 The method of Tan et al. [1] (ref. [25] of the paper) as a
-:class:`~ptczd_cosim.block.Block` on the interface of the PTCZD controller
+:class:`~ptczd_cosim.blocks.base.Block` on the interface of the PTCZD controller
 (:mod:`ptczd_cosim.controller`): the same J_A(0) probing phase, the same Jacobian estimator and
 IK structure, but the *original* zeroing dynamics ``xi' = -gamma Phi(xi)`` with constant gains
 and a linear activation ``Phi(z) = z`` (exponential convergence, the paper's eq. (1) with
@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..block import Block, Variable
+from ..blocks.base import Block, Variable
 from ..controller import _znd_estimator
 from ._common import Method, SharedParams, StepContext, assemble
 from .gains import design_gains

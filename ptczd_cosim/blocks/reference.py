@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..block import Block, Variable, vector_variables
+from .base import Block, Variable, vector_variables
 
 __all__ = ["PATH_FIXED", "PATH_CIRCLE", "PATH_LISSAJOUS", "ReferenceParams", "build_reference",
            "path_position"]

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..block import Block, Variable, vector_variables
+from .base import Block, Variable, vector_variables
 
 __all__ = [
     "LCG_MULTIPLIER",

@@ -1,4 +1,4 @@
-"""FMU export: standalone FMI 2.0 Co-Simulation FMUs from any :class:`~ptczd_cosim.block.Block`.
+"""FMU export: standalone FMI 2.0 Co-Simulation FMUs from any :class:`~ptczd_cosim.blocks.base.Block`.
 
 * :func:`export_fmu` -- generate (CasADi C + the FMI wrapper), compile, pack one FMU;
 * :func:`ensure_fmu` / :func:`build_all` -- the project's FMUs, with a source-hash cache
@@ -11,7 +11,7 @@ Submodules load on first use (importing this package does no work).
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 __all__ = [
     "export_fmu",
@@ -38,7 +38,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim.fmu' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -17,7 +17,6 @@ import fcntl
 import importlib
 import json
 import os
-import tempfile
 import time
 import xml.etree.ElementTree as ET
 import zipfile
@@ -29,8 +28,9 @@ from pathlib import Path
 
 import casadi as ca
 
+from .._io import atomic_write_text
 from .._version import __version__
-from ..block import Block
+from ..blocks.base import Block
 from ..errors import ExportError
 from .codegen import ExportOptions, Sources, compiler_version, generate_sources
 from .export import export_fmu
@@ -192,12 +192,7 @@ def _update_manifest(fmu_dir: Path, name: str, entry: Mapping[str, object]) -> N
     with _locked(fmu_dir / _MANIFEST_LOCK):
         data = _read_manifest(fmu_dir)
         data[name] = dict(entry)
-        fd, tmp = tempfile.mkstemp(prefix=f".{MANIFEST}.", dir=fmu_dir)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, fmu_dir / MANIFEST)
+        atomic_write_text(fmu_dir / MANIFEST, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 @dataclass(frozen=True)

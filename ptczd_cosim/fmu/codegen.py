@@ -1,6 +1,6 @@
 """C sources of an FMU: the CasADi-generated block functions and the wrapper configuration.
 
-:func:`generate_sources` turns a :class:`~ptczd_cosim.block.Block` into the text of every file
+:func:`generate_sources` turns a :class:`~ptczd_cosim.blocks.base.Block` into the text of every file
 the FMU's ``sources/`` folder holds. Nothing is compiled here. The source hash covers these
 texts, ``modelDescription.xml``, the options with the compiler flags and the compiler version;
 it is what the build cache compares, and the FMU's GUID is derived from it.
@@ -25,7 +25,7 @@ from importlib import resources
 import casadi as ca
 import numpy as np
 
-from ..block import Block, Variable
+from ..blocks.base import Block, Variable
 from ..errors import ExportError
 
 __all__ = [

@@ -17,7 +17,8 @@ import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from ..block import Block
+from .._io import atomic_write
+from ..blocks.base import Block
 from ..errors import ExportError
 from .codegen import MODEL_FILE, WRAPPER_FILE, ExportOptions, Sources, generate_sources
 from .model_description import model_description_xml
@@ -118,17 +119,13 @@ def export_fmu(
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"{block.name}-build-") as tmp:
         so = compile_binary(sources, Path(tmp))
-        fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-        os.close(fd)
-        try:
+
+        def write(partial: Path) -> None:
             with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
                 _add(zf, "modelDescription.xml", xml.encode("utf-8"))
                 _add(zf, f"binaries/{PLATFORM}/{so.name}", so.read_bytes(), mode=0o755)
                 for name in sorted(sources.files):
                     _add(zf, f"sources/{name}", sources.files[name].encode("utf-8"))
-            os.chmod(partial, 0o644)
-            os.replace(partial, path)
-        except BaseException:
-            Path(partial).unlink(missing_ok=True)
-            raise
+
+        atomic_write(path, write)
     return path

@@ -14,7 +14,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from .._version import __version__
-from ..block import Block, Variable
+from ..blocks.base import Block, Variable
 from ..errors import ExportError
 from .codegen import MODEL_FILE, WRAPPER_FILE, Sources
 

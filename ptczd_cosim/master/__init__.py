@@ -12,7 +12,7 @@ Submodules load on first use (importing this package does no work).
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 __all__ = [
     "simulate",
@@ -37,7 +37,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim.master' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_write, atomic_write_text
 from ..errors import ExportError
 from .plan import Plan
 
@@ -85,15 +86,13 @@ def build_runner() -> Path:
         )
         if proc.returncode:
             raise ExportError(f"compiling the fast path failed:\n{proc.stderr}")
-        partial = out.with_suffix(f".{os.getpid()}.partial")
-        shutil.copy2(so, partial)
-        os.replace(partial, out)
+        atomic_write(out, lambda partial: shutil.copy2(so, partial), mode=0o755)
     manifest = {
         "source_sha256": hashlib.sha256(source).hexdigest(),
         "cflags": list(CFLAGS),
         "compiler": version.splitlines()[0] if version else cc,
     }
-    out.with_suffix(".json").write_text(json.dumps(manifest, indent=1))
+    atomic_write_text(out.with_suffix(".json"), json.dumps(manifest, indent=1))
     return out
 
 

@@ -7,7 +7,7 @@ submodules load on first use.
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 __all__ = [
     "PlantModel",
@@ -48,7 +48,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim.plants' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 
 from .._checks import check_finite, check_positive  # noqa: F401 (re-exported)
-from ..block import Block
+from ..blocks.base import Block
 from ..errors import ModelError
 
 __all__ = [

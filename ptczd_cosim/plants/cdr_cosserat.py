@@ -805,7 +805,7 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None, actuation=None):
     loads of the step that ended at ``t_k`` (at ``t_0``: the unloaded robot): a load acts one
     communication step after it is set. ``status`` reports a residual above
     :data:`RESIDUAL_TOL` (by decade, :data:`STATUS_MESSAGES`), so the FMU answers fmi2Error
-    and :meth:`~ptczd_cosim.block.Block.simulate` raises; the value is the ``residual`` output
+    and :meth:`~ptczd_cosim.blocks.base.Block.simulate` raises; the value is the ``residual`` output
     (a diverged solve is stored as 1e300, and the state keeps its last good values, so that
     the error comes from ``status`` with its message rather than from a non-finite state).
 
@@ -817,7 +817,7 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None, actuation=None):
     :func:`_implicit_tip`). The loads are inputs held over a step; their rates are taken as
     zero (a step in a load moves ``r_a`` but not ``r_a_dot``).
     """
-    from ..block import Block, Variable, vector_variables
+    from ..blocks.base import Block, Variable, vector_variables
     from ._types import PlantModel
     from .actuators import (
         actuator_acceleration,

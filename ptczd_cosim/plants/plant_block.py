@@ -1,4 +1,4 @@
-"""Actuators plus kinematics as one co-simulation :class:`~ptczd_cosim.block.Block`.
+"""Actuators plus kinematics as one co-simulation :class:`~ptczd_cosim.blocks.base.Block`.
 
 :func:`assemble_plant_block` takes any kinematics ``phi -> r_a`` (a ``casadi.Function``) and a
 set of :class:`~ptczd_cosim.plants.actuators.Actuator` channels and returns the plant block
@@ -32,7 +32,7 @@ from dataclasses import asdict
 import casadi as ca
 import numpy as np
 
-from ..block import Block, Variable, matrix_variables, vector_variables
+from ..blocks.base import Block, Variable, matrix_variables, vector_variables
 from ._types import CONSTRAINT_TOL
 from .actuators import (
     Actuator,

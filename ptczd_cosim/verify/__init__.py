@@ -13,7 +13,7 @@ Importing this package loads nothing heavy; sympy and python-flint load on first
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_exports
 
 __all__ = ["Check", "CheckSuite", "run_all"]
 
@@ -24,7 +24,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ptczd_cosim.verify' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -16,6 +16,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._io import atomic_write_text
+
 __all__ = ["Check", "CheckSuite"]
 
 
@@ -107,8 +109,7 @@ class CheckSuite:
     def write_json(self, path: str | pathlib.Path) -> pathlib.Path:
         """Write :meth:`to_dict` as indented JSON to ``path``; returns the path."""
         out = pathlib.Path(path)
-        out.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
-        return out
+        return atomic_write_text(out, json.dumps(self.to_dict(), indent=2) + "\n")
 
     def summary(self, width: int = 100) -> str:
         """A readable multi-line summary: one block per check, failures first marked."""
