@@ -31,18 +31,24 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import dataclasses
+import functools
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ptczd_cosim.errors import SimulationError
 from ptczd_cosim.master import simulate
-from ptczd_cosim.master.engine import SimulationOptions, load_system
-from ptczd_cosim.master.fastpath import run_floor
+from ptczd_cosim.master.fastpath import RunnerSetup, build_library
 from ptczd_cosim.master.instances import FmuInstance
-from ptczd_cosim.master.plan import build_plan
+from ptczd_cosim.master.layout import OpKind
+from ptczd_cosim.master.options import SimulationOptions
+from ptczd_cosim.master.plan import Plan, build_plan
+from ptczd_cosim.master.system import load_system
 from ptczd_cosim.master.wiring import CLOSED_LOOP_WIRING, compose
 from ptczd_cosim.ssp import DefaultExperiment, open_system, read_ssd, write_ssp
 
@@ -85,9 +91,81 @@ def as_archive(system: Path, out: Path) -> Path:
     return write_ssp(dataclasses.replace(structure, components=comps), out, files)
 
 
+#: The floor loops in C, built against the master's runner struct (layout.c_header()).
+FLOOR_SOURCE = Path(__file__).with_name("floor.c")
+
+
+@functools.lru_cache(maxsize=1)
+def floor_library() -> ctypes.CDLL:
+    """``floor.c`` compiled (cached) and loaded, with its argument types set."""
+    lib = ctypes.CDLL(str(build_library(FLOOR_SOURCE, "floor")))
+    lib.ptczd_bench_floor.argtypes = [ctypes.c_void_p, ctypes.c_longlong] + [ctypes.c_void_p] * 8
+    lib.ptczd_bench_floor_ordered.argtypes = [ctypes.c_void_p, ctypes.c_longlong]
+    for f in (lib.ptczd_bench_floor, lib.ptczd_bench_floor_ordered):
+        f.restype = ctypes.c_int
+    return lib
+
+
+def run_floor(
+    plan: Plan, instances, t0: float, opts: SimulationOptions, n_steps: int, ordered: bool = True
+) -> None:
+    """The floor loop in C over initialised instances.
+
+    ``ordered``: the plan's get/set/doStep calls in their dependency order as a straight loop
+    (single-rate Jacobi plans without loop iteration), with no transformations, recording or
+    checks. Otherwise the naive loop: per step one get of each component's connected outputs,
+    one set of its connected inputs, then every doStep.
+
+    Raises
+    ------
+    SimulationError
+        If an FMU returns an error (for the naive loop, e.g. when copying feedthrough chains out
+        of order makes the system diverge).
+    """
+    if ordered and (plan.n_phases != 1 or (plan.op_kind >= OpKind.ITER_BEGIN).any()):
+        raise ValueError("the ordered floor needs a single-rate plan without loop iteration")
+    lib = floor_library()
+    setup = RunnerSetup(plan, instances, t0, opts, np.zeros(0, dtype=np.int64), np.zeros((1, 1)))
+    n = len(instances)
+    outs = [
+        [
+            s
+            for s in range(plan.n_slots)
+            if plan.slot_comp[s] == c and plan.src[s] < 0 and (plan.src == s).any()
+        ]
+        for c in range(n)
+    ]
+    ins = [
+        [s for s in range(plan.n_slots) if plan.slot_comp[s] == c and plan.src[s] >= 0]
+        for c in range(n)
+    ]
+
+    def table(groups):
+        start = np.cumsum([0] + [len(g) for g in groups[:-1]])
+        count = [len(g) for g in groups]
+        slots = np.array([s for g in groups for s in g] or [0], dtype=np.int64)
+        return [
+            setup.array(start, np.int64),
+            setup.array(count, np.int64),
+            setup.array(slots, np.int64),
+            setup.array(plan.slot_vr[slots], np.uint32),
+        ]
+
+    r = ctypes.addressof(setup.struct)
+    if ordered:
+        failed = lib.ptczd_bench_floor_ordered(r, n_steps)
+    else:
+        failed = lib.ptczd_bench_floor(r, n_steps, *table(outs), *table(ins))
+    if failed:
+        raise SimulationError(
+            "the floor loop stopped: "
+            + "; ".join(f"{i.name}: {i.last_message()}" for i in instances if i.messages)
+        )
+
+
 def floor(ssp: Path, stop_time: float, step: float, ordered: bool = True) -> None:
     """Load, initialise, run the bare C loop, free (the same set-up as ``simulate``)."""
-    opts = SimulationOptions(stop_time=stop_time, step=step)
+    opts = SimulationOptions(step=step)
     with contextlib.ExitStack() as stack:
         structure, base = stack.enter_context(open_system(ssp))
         sysm = load_system(structure, base, record=[])
@@ -98,7 +176,7 @@ def floor(ssp: Path, stop_time: float, step: float, ordered: bool = True) -> Non
         ]
         for inst in instances:
             inst.initialize(0.0, stop_time, sysm.parameters.get(inst.name, {}))
-        run_floor(plan, instances, 0.0, opts, opts.n_steps, ordered=ordered)
+        run_floor(plan, instances, 0.0, opts, opts.n_steps(stop_time), ordered=ordered)
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:
@@ -168,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 1
+        floor_library()  # compiled (or found in the cache) before anything is timed
         runs = {
             "floor": lambda: floor(ssp, args.stop_time, args.step),
             "fast": lambda: simulate(ssp, args.stop_time, args.step, fast=True, algorithm="jacobi"),

@@ -26,8 +26,8 @@ pyarrow is installed) lists every run with its swept values and metrics.
 
 Execution: ``workers=0`` runs in this process; otherwise on a Dask ``LocalCluster`` of
 ``workers`` single-threaded processes (the default), or on the existing cluster at
-``scheduler``. Each worker loads a system's FMUs once (:class:`~ptczd_cosim.master.loaded.
-LoadedSystem`, cached by the SSD path and FMU hashes) and resets them between runs. With an
+``scheduler``. Each worker loads a system's FMUs once (:class:`~ptczd_cosim.master.simulation.
+Master`, cached by the SSD path and FMU hashes) and resets them between runs. With an
 external cluster the SSD and FMU paths must exist on the workers as on the client.
 """
 
@@ -85,7 +85,7 @@ METRIC_SIGNALS = tuple(f"reference.r_d[{i}]" for i in (1, 2, 3)) + tuple(
 #: version of the run-identity recipe and of the run files (changing either changes every id)
 RUN_FORMAT = 1
 _OUTPUTS = ("npz", "metrics")
-#: LoadedSystems a worker keeps (least recently used ones are closed)
+#: loaded systems (masters) a worker keeps (least recently used ones are closed)
 CACHE_SIZE = 4
 _PLUGIN_NAME = "ptczd-cosim-loaded-systems"
 
@@ -604,13 +604,13 @@ class SystemCache:
         self._systems: OrderedDict[tuple, object] = OrderedDict()
 
     def get(self, system: str, fmu_key: str, record: tuple[str, ...]):
-        from .master.loaded import LoadedSystem
+        from .master.simulation import Master
 
         key = (system, fmu_key, record)
         if key in self._systems:
             self._systems.move_to_end(key)
             return self._systems[key]
-        loaded = LoadedSystem(system, record=record).__enter__()
+        loaded = Master(system, record=record).__enter__()
         self._systems[key] = loaded
         while len(self._systems) > self.size:
             _, old = self._systems.popitem(last=False)

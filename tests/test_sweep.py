@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ptczd_cosim.master import simulate
-from ptczd_cosim.master.loaded import LoadedSystem
+from ptczd_cosim.master.simulation import Master
 from ptczd_cosim.metrics import tracking_metrics
 from ptczd_cosim.sweep import (
     DEFAULT_MODELS_DIR,
@@ -162,7 +162,7 @@ def test_reset_and_rerun_is_bit_identical_to_a_fresh_load():
     a = {"sensor.sigma_r": 1e-5, "sensor.seed": 3.0}
     b = {"sensor.sigma_r": 2e-5, "sensor.seed": 9.0, "controller.p": 0.8}
     fresh = simulate(SYSTEM, stop_time=STOP, record=rec, parameters=a)
-    with LoadedSystem(SYSTEM, record=rec) as ls:
+    with Master(SYSTEM, record=rec) as ls:
         other = ls.run(b, STOP)
         bad = ls.run({"controller.p": P_BAD}, STOP)  # a failed initialisation in between
         again = ls.run(a, STOP)

@@ -2,9 +2,16 @@
 
 * :func:`simulate` -- run a system (``.ssp``, ``.ssd`` or a
   :class:`~ptczd_cosim.ssp.SystemStructure`);
+* :mod:`.simulation` -- :class:`Master`, a system loaded once: instances, plan and clock
+  (initialise, step, advance to a time, run with parameters);
+* :mod:`.options` -- the options of a run and its time grid;
+* :mod:`.system` -- a system structure resolved against its FMUs;
 * :mod:`.plan` -- dependency graph, Gauss-Seidel order, algebraic loops, the list of FMI calls;
-* :mod:`.engine` -- the Python engine (the reference);
+* :mod:`.pyrunner` -- the Python engine executing the plan (the reference);
 * :mod:`.fastpath` -- the compiled runner executing the same plan in C;
+* :mod:`.layout` -- the runner's binary interface (C header and ctypes structure);
+* :mod:`.status` -- named FMI statuses and the record of a stop;
+* :mod:`.instances` -- FMU descriptions and instances (fmpy);
 * :mod:`.wiring` -- a system structure from FMUs wired by port names.
 
 Submodules load on first use (importing this package does no work).
@@ -16,7 +23,10 @@ from .._lazy import lazy_exports
 
 __all__ = [
     "simulate",
+    "Master",
     "SimulationOptions",
+    "FmiStatus",
+    "StepFailure",
     "load_system",
     "build_plan",
     "algebraic_loops",
@@ -26,9 +36,12 @@ __all__ = [
 ]
 
 _LAZY = {
-    "simulate": "ptczd_cosim.master.engine",
-    "SimulationOptions": "ptczd_cosim.master.engine",
-    "load_system": "ptczd_cosim.master.engine",
+    "simulate": "ptczd_cosim.master.simulation",
+    "Master": "ptczd_cosim.master.simulation",
+    "SimulationOptions": "ptczd_cosim.master.options",
+    "FmiStatus": "ptczd_cosim.master.status",
+    "StepFailure": "ptczd_cosim.master.status",
+    "load_system": "ptczd_cosim.master.system",
     "build_plan": "ptczd_cosim.master.plan",
     "algebraic_loops": "ptczd_cosim.master.plan",
     "gauss_seidel_order": "ptczd_cosim.master.plan",

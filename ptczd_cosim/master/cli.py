@@ -79,7 +79,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import PtczdError
-    from .engine import simulate
+    from .simulation import simulate
 
     rates = {}
     for item in args.rate:

@@ -17,10 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import FmuError
+from .status import status_name
 
-__all__ = ["FmuInfo", "FmuInstance", "read_fmu_info", "STATUS_NAMES", "file_sha256"]
-
-STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+__all__ = ["FmuInfo", "FmuInstance", "read_fmu_info", "file_sha256"]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -193,8 +192,7 @@ class FmuInstance:
 
         def logger(env, instance, status, category, message):  # noqa: ARG001
             text = message.decode("utf-8", "replace") if message else ""
-            label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
-            messages.append(f"[{label}] {text.replace('%%', '%')}")
+            messages.append(f"[{status_name(status)}] {text.replace('%%', '%')}")
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -218,6 +216,20 @@ class FmuInstance:
             fmu.setReal(vrs, values)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
+
+    @property
+    def initialized(self) -> bool:
+        """Whether the experiment has been set up (``fmi2SetupExperiment`` called since the
+        instance was created or reset)."""
+        return self._initialized
+
+    def reset(self) -> None:
+        """Return to the state right after ``fmi2Instantiate`` (``fmi2Reset``) and forget the
+        log, so that :meth:`initialize` starts a new run."""
+        self.messages.clear()
+        if self._initialized:
+            self.fmu.reset()
+            self._initialized = False
 
     def last_message(self) -> str:
         return self.messages[-1] if self.messages else "(the FMU logged no message)"

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import AlgebraicLoopError, SimulationError
+from .layout import OpKind
 
 __all__ = [
     "GET",
@@ -55,7 +56,8 @@ __all__ = [
     "algebraic_loops",
 ]
 
-GET, SET, STEP, ITER_BEGIN, ITER_END = 0, 1, 2, 3, 4
+#: The operation codes (:class:`~.layout.OpKind`), by name.
+GET, SET, STEP, ITER_BEGIN, ITER_END = OpKind
 _MAX_PHASES = 100_000
 
 

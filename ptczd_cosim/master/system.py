@@ -1,0 +1,183 @@
+"""A system structure resolved against its FMUs: what the plan and the master need.
+
+:func:`load_system` reads each component's model description, checks and resolves the
+connections, chooses the recorded variables and derives every component's ports and direct
+dependencies (:class:`~.plan.ComponentPorts`) for the planner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import SimulationError
+from ..ssp import SystemStructure
+from .instances import FmuInfo, read_fmu_info
+from .plan import ComponentPorts, Link
+
+__all__ = ["System", "load_system", "apply_overrides"]
+
+
+@dataclass(frozen=True)
+class System:
+    """A loaded system: the structure, each component's FMU description, and the plan inputs.
+
+    Attributes
+    ----------
+    structure : SystemStructure
+        The SSD's system.
+    base : Path
+        Folder the components' sources are relative to.
+    infos : tuple of FmuInfo
+        Model description of each component, in the structure's order.
+    ports, links : tuples
+        The planner's view of the components and the connections.
+    record : tuple of str
+        Recorded ``component.variable`` names.
+    parameters : dict
+        Component -> variable -> value: the SSD's parameter bindings with the load's overrides.
+    """
+
+    structure: SystemStructure
+    base: Path
+    infos: tuple[FmuInfo, ...]
+    ports: tuple[ComponentPorts, ...]
+    links: tuple[Link, ...]
+    record: tuple[str, ...]
+    parameters: dict[str, dict[str, float]]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Component names, in the structure's order."""
+        return tuple(c.name for c in self.structure.components)
+
+    def parameter_values(
+        self, parameters: Mapping[str, float] | None = None
+    ) -> dict[str, dict[str, float]]:
+        """The SSD's parameter values per component with ``parameters`` (``component.variable``
+        -> value) applied, each checked to be a settable Real of its FMU.
+
+        Raises
+        ------
+        ValueError
+            For a malformed name, an unknown component or a non-finite value.
+        FmuError
+            For an unknown variable or one that cannot be given a value.
+        """
+        values = apply_overrides(self.structure.parameter_values(), parameters)
+        for info, name in zip(self.infos, self.names, strict=True):
+            for var in values.get(name, {}):
+                info.settable(var)
+        return values
+
+    def units(self) -> dict[str, str]:
+        """Recorded variable -> unit."""
+        infos = dict(zip(self.names, self.infos, strict=True))
+        return {n: infos[n.partition(".")[0]].unit(n.partition(".")[2]) for n in self.record}
+
+
+def load_system(
+    structure: SystemStructure,
+    base: Path,
+    rates: Mapping[str, int] | None = None,
+    record: Sequence[str] | None = None,
+    parameters: Mapping[str, float] | None = None,
+) -> System:
+    """Resolve a system structure against its FMUs (read from ``base / component.source``)."""
+    comps = structure.components
+    index = {c.name: k for k, c in enumerate(comps)}
+    rates = dict(rates or {})
+    unknown = sorted(set(rates) - set(index))
+    if unknown:
+        raise ValueError(
+            f"rates given for unknown components {unknown}; components are {sorted(index)}"
+        )
+    infos = tuple(read_fmu_info(base / c.source) for c in comps)
+    links = []
+    for con in structure.connections:
+        a, b = index[con.start_element], index[con.end_element]
+        va = infos[a].variable(con.start_connector)
+        vb = infos[b].variable(con.end_connector)
+        if va.type != "Real" or vb.type != "Real":
+            raise SimulationError(
+                f"connection {con.start} -> {con.end}: only Real connections are supported"
+            )
+        if va.causality not in ("output", "local", "parameter", "calculatedParameter"):
+            raise SimulationError(
+                f"connection {con.start} -> {con.end}: the start has causality {va.causality!r}"
+            )
+        if vb.causality != "input":
+            raise SimulationError(
+                f"connection {con.start} -> {con.end}: the end has causality {vb.causality!r}; "
+                "expected 'input'"
+            )
+        links.append(Link((a, con.start_connector), (b, con.end_connector), con.factor, con.offset))
+    if record is None:
+        rec = [
+            f"{c.name}.{n}"
+            for c, info in zip(comps, infos, strict=True)
+            for n in info.real_outputs()
+        ]
+    else:
+        rec = list(record)
+        dup = sorted({n for n in rec if rec.count(n) > 1})
+        if dup:
+            raise ValueError(f"recorded variables given twice: {dup}")
+    ports = []
+    for k, c in enumerate(comps):
+        info = infos[k]
+        ins = {ln.end[1]: info.variable(ln.end[1]).valueReference for ln in links if ln.end[0] == k}
+        outs: dict[str, int] = {}
+        for ln in links:
+            if ln.start[0] == k:
+                outs[ln.start[1]] = info.variable(ln.start[1]).valueReference
+        for name in rec:
+            comp, _, var = name.partition(".")
+            if comp == c.name and var not in ins:
+                v = info.variable(var)
+                if v.type != "Real":
+                    raise SimulationError(f"{name}: only Real variables can be recorded")
+                outs[var] = v.valueReference
+        depends = {}
+        for var in outs:
+            v = info.variables[var]
+            if v.causality == "output":
+                deps = info.depends.get(var, frozenset(ins))
+            elif (
+                v.causality in ("parameter", "input", "calculatedParameter")
+                or v.variability == "constant"
+            ):
+                deps = frozenset()
+            else:  # a local: FMI 2.0 gives no dependencies, assume all inputs
+                deps = frozenset(ins)
+            depends[var] = frozenset(deps) & frozenset(ins)
+        feedthrough = frozenset(d for deps in info.depends.values() for d in deps) & frozenset(ins)
+        ports.append(ComponentPorts(c.name, int(rates.get(c.name, c.rate)), ins, outs, depends,
+                                    feedthrough))
+    for name in rec:
+        comp, _, var = name.partition(".")
+        if comp not in index or not var:
+            raise ValueError(
+                f"recorded variable {name!r}: expected 'component.variable', components "
+                f"{sorted(index)}"
+            )
+    sysm = System(structure, Path(base), infos, tuple(ports), tuple(links), tuple(rec), {})
+    return dataclasses.replace(sysm, parameters=sysm.parameter_values(parameters))
+
+def apply_overrides(values: dict[str, dict[str, float]],
+                    parameters: Mapping[str, float] | None) -> dict[str, dict[str, float]]:
+    """``values`` (component -> variable -> value) with ``parameters`` (``component.variable``
+    -> value) applied; ValueError for an unknown component or a non-finite value."""
+    for key, value in (parameters or {}).items():
+        comp, _, var = key.partition(".")
+        if comp not in values or not var:
+            raise ValueError(
+                f"parameter {key!r}: expected 'component.variable', components {sorted(values)}"
+            )
+        if not math.isfinite(float(value)):
+            raise ValueError(f"parameter {key} = {value}; expected a finite number")
+        values[comp][var] = float(value)
+    return values
