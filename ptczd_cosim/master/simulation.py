@@ -428,10 +428,21 @@ class Master:
         }
         units = sysm.units()
         if self._failure is None:
-            return SimulationResult(data=data, units=units, metadata=metadata,
-                                    status="completed", stop_time=float(data["time"][-1]))
-        return SimulationResult(data=data, units=units, metadata=metadata, status="stopped",
-                                reason=self._failure.reason(), stop_time=self._failure.time)
+            return SimulationResult(
+                data=data,
+                units=units,
+                metadata=metadata,
+                status="completed",
+                stop_time=float(data["time"][-1]),
+            )
+        return SimulationResult(
+            data=data,
+            units=units,
+            metadata=metadata,
+            status="stopped",
+            reason=self._failure.reason(),
+            stop_time=self._failure.time,
+        )
 
     def run(
         self,

@@ -22,7 +22,7 @@ class FmiStatus(enum.IntEnum):
     @property
     def fmi_name(self) -> str:
         """The standard's spelling, e.g. ``"fmi2Discard"``."""
-        return "fmi2" + self.name.capitalize()
+        return "fmi2OK" if self is FmiStatus.OK else "fmi2" + self.name.capitalize()
 
 
 def status_name(status: int) -> str:

@@ -155,8 +155,9 @@ def load_system(
                 deps = frozenset(ins)
             depends[var] = frozenset(deps) & frozenset(ins)
         feedthrough = frozenset(d for deps in info.depends.values() for d in deps) & frozenset(ins)
-        ports.append(ComponentPorts(c.name, int(rates.get(c.name, c.rate)), ins, outs, depends,
-                                    feedthrough))
+        ports.append(
+            ComponentPorts(c.name, int(rates.get(c.name, c.rate)), ins, outs, depends, feedthrough)
+        )
     for name in rec:
         comp, _, var = name.partition(".")
         if comp not in index or not var:
@@ -167,8 +168,10 @@ def load_system(
     sysm = System(structure, Path(base), infos, tuple(ports), tuple(links), tuple(rec), {})
     return dataclasses.replace(sysm, parameters=sysm.parameter_values(parameters))
 
-def apply_overrides(values: dict[str, dict[str, float]],
-                    parameters: Mapping[str, float] | None) -> dict[str, dict[str, float]]:
+
+def apply_overrides(
+    values: dict[str, dict[str, float]], parameters: Mapping[str, float] | None
+) -> dict[str, dict[str, float]]:
     """``values`` (component -> variable -> value) with ``parameters`` (``component.variable``
     -> value) applied; ValueError for an unknown component or a non-finite value."""
     for key, value in (parameters or {}).items():
