@@ -43,10 +43,10 @@ import numpy as np
 
 from ptczd_cosim.errors import SimulationError
 from ptczd_cosim.master import simulate
-from ptczd_cosim.master.fastpath import RunnerSetup, build_library
+from ptczd_cosim.master.fastpath import FastRunner, build_library
 from ptczd_cosim.master.instances import FmuInstance
 from ptczd_cosim.master.layout import OpKind
-from ptczd_cosim.master.options import SimulationOptions
+from ptczd_cosim.master.options import RunSetup, SimulationOptions
 from ptczd_cosim.master.plan import Plan, build_plan
 from ptczd_cosim.master.system import load_system
 from ptczd_cosim.master.wiring import CLOSED_LOOP_WIRING, compose
@@ -107,9 +107,9 @@ def floor_library() -> ctypes.CDLL:
 
 
 def run_floor(
-    plan: Plan, instances, t0: float, opts: SimulationOptions, n_steps: int, ordered: bool = True
+    plan: Plan, instances, opts: SimulationOptions, n_steps: int, ordered: bool = True
 ) -> None:
-    """The floor loop in C over initialised instances.
+    """The floor loop in C over initialised instances, on the fast path's runner struct.
 
     ``ordered``: the plan's get/set/doStep calls in their dependency order as a straight loop
     (single-rate Jacobi plans without loop iteration), with no transformations, recording or
@@ -125,7 +125,8 @@ def run_floor(
     if ordered and (plan.n_phases != 1 or (plan.op_kind >= OpKind.ITER_BEGIN).any()):
         raise ValueError("the ordered floor needs a single-rate plan without loop iteration")
     lib = floor_library()
-    setup = RunnerSetup(plan, instances, t0, opts, np.zeros(0, dtype=np.int64), np.zeros((1, 1)))
+    no_record = np.zeros(0, dtype=np.int64)
+    setup = FastRunner(RunSetup(plan, instances, opts, no_record, np.zeros((1, 1))))
     n = len(instances)
     outs = [
         [
@@ -176,7 +177,7 @@ def floor(ssp: Path, stop_time: float, step: float, ordered: bool = True) -> Non
         ]
         for inst in instances:
             inst.initialize(0.0, stop_time, sysm.parameters.get(inst.name, {}))
-        run_floor(plan, instances, 0.0, opts, opts.n_steps(stop_time), ordered=ordered)
+        run_floor(plan, instances, opts, opts.n_steps(stop_time), ordered=ordered)
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:

@@ -10,19 +10,23 @@ Closed forms used (h the step, t_k = k h, the ramp source r(t) = a t):
 * a feedthrough gain ``y = k u`` is consistent at every communication point in both schemes;
 * a 10 Hz sample-and-hold in a 1 kHz loop holds ``r(t_{100 floor(k/100)})``;
 * the algebraic loop ``s = r + k c s`` is solved by fixed-point iteration as ``r / (1 - k c)``.
+
+The master object (:class:`~ptczd_cosim.master.Master`) against second paths to the same numbers:
+a run driven step by step (``step``/``advance_to``) against one ``run``, a run after
+``fmi2Reset`` against :func:`simulate` on fresh instances; equality is exact (the bytes of the
+recorded data), since both paths perform the same FMI calls and floating-point operations.
 """
 
 from __future__ import annotations
 
 import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 from master_blocks import fmus, make_ssp  # noqa: F401  (fmus is a session fixture)
 
-from ptczd_cosim.errors import AlgebraicLoopError
-from ptczd_cosim.master import simulate
+from ptczd_cosim.errors import AlgebraicLoopError, SimulationError
+from ptczd_cosim.master import Master, simulate
 
 #: Relative error allowed against the closed forms: a few roundings per step accumulated over
 #: at most 1000 steps of sums of order one.
@@ -204,8 +208,9 @@ def failing(fmus, tmp_path_factory):  # noqa: F811
 
 @pytest.mark.parametrize("fast", [False, True])
 @pytest.mark.parametrize("retry", [0, 2])
-def test_failing_fmu_stops_cleanly(failing, fast, retry):
-    before = set(Path(tempfile.gettempdir()).glob("ptczd_*"))
+def test_failing_fmu_stops_cleanly(failing, fast, retry, tmp_path, monkeypatch):
+    # extraction folders go to a folder of this test alone (other processes share /tmp)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     r = simulate(
         failing, algorithm="jacobi", parameters={"guard.x_max": 0.3}, fast=fast, retry=retry
     )
@@ -218,7 +223,7 @@ def test_failing_fmu_stops_cleanly(failing, fast, retry):
     assert r.stop_time == r.time[-1] == last_ok * H
     np.testing.assert_allclose(r["guard.y"], x[: last_ok + 1], rtol=REL_TOL, atol=ABS_TOL)
     # every instance was freed and its extraction removed
-    assert set(Path(tempfile.gettempdir()).glob("ptczd_*")) == before
+    assert not list(tmp_path.glob("ptczd_*"))
 
 
 def test_retry_without_failures_changes_nothing(chain):
@@ -375,3 +380,93 @@ def test_unknown_or_read_only_parameters_are_rejected_before_running(failing):
         simulate(failing, parameters={"guard.nothing": 1.0})
     with pytest.raises(ValueError, match="finite"):
         simulate(failing, parameters={"guard.x_max": float("nan")})
+
+
+# ---------------------------------------------------------------------------------- Master
+def _same(a, b) -> bool:
+    return (
+        a.data.dtype == b.data.dtype
+        and a.data.tobytes() == b.data.tobytes()
+        and (a.status, a.reason, a.stop_time) == (b.status, b.reason, b.stop_time)
+    )
+
+
+@pytest.mark.parametrize("fast", [False, True])
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_stepping_equals_one_run(chain, fast, algorithm):
+    kwargs = {"algorithm": algorithm, "record_every": 3, "rates": {"g": 2}, "fast": fast}
+    whole = simulate(chain, **kwargs)
+    with Master(chain, **kwargs) as m:
+        assert m.initialize() is None and (m.point, m.time) == (0, 0.0)
+        for _ in range(5):
+            assert m.step()
+        assert m.advance_to(0.5) and m.point == N // 2 and m.time == 0.5
+        partial = m.result()
+        assert partial.completed and partial.time[-1] <= 0.5
+        while not m.done:
+            assert m.step()
+        stepped = m.result()
+        assert m.time == 1.0
+    assert _same(stepped, whole)
+    assert stepped.metadata == whole.metadata
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_rerun_after_reset_equals_a_fresh_load(chain, fast):
+    a = {"src.a": 2.0}
+    b = {"src.a": -1.0, "g.k": 3.0}
+    fresh = simulate(chain, parameters=a, fast=fast)
+    with Master(chain, fast=fast) as m:
+        other = m.run(b)
+        again = m.run(a)
+        shorter = m.run(a, stop_time=0.5)
+        assert m.runs == 3
+    assert _same(again, fresh) and not _same(other, fresh)
+    # one result constructor: the metadata does not tell how the run was made
+    assert again.metadata == fresh.metadata
+    assert shorter.data.tobytes() == fresh.data[: N // 2 + 1].tobytes()
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_stopped_run_ends_where_simulate_stops(failing, fast):
+    p = {"guard.x_max": 0.3}
+    ref = simulate(failing, algorithm="jacobi", parameters=p, fast=fast)
+    assert ref.status == "stopped"
+    with Master(failing, algorithm="jacobi", fast=fast) as m:
+        m.initialize(p)
+        assert not m.advance_to(1.0)
+        assert m.done and m.failure is not None and m.failure.component == "guard"
+        assert m.failure.point == m.point
+        with pytest.raises(SimulationError, match="no run is going on"):
+            m.step()
+        assert _same(m.result(), ref)
+        # the instances are reset for the next run, which completes
+        assert m.run({"guard.x_max": 10.0}).completed
+
+
+def test_misuse_is_named(chain):
+    m = Master(chain)
+    with pytest.raises(SimulationError, match="not loaded"):
+        m.initialize()
+    with m:
+        with pytest.raises(SimulationError, match="no run"):
+            m.step()
+        m.initialize(stop_time=0.5)
+        with pytest.raises(ValueError, match="whole number of steps"):
+            m.advance_to(0.3)
+        with pytest.raises(ValueError, match=r"communication point 64; expected 1 \.\. 32"):
+            m.advance_to(1.0)
+        with pytest.raises(ValueError, match="expected > start_time"):
+            m.initialize(stop_time=-1.0)
+
+
+def test_instances_are_freed_when_the_block_raises(chain, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # this test's extraction folders
+    with pytest.raises(RuntimeError, match="inside"), Master(chain) as m:
+        m.initialize()
+        m.step()
+        # the SSP archive extracted, and each FMU
+        assert len(list(tmp_path.glob("ptczd_*"))) == 1 + len(m.instances)
+        raise RuntimeError("inside")
+    assert not list(tmp_path.glob("ptczd_*"))
+    assert all(inst.fmu is None for inst in m.instances)

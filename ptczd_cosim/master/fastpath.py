@@ -19,7 +19,6 @@ import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,15 +26,13 @@ import numpy as np
 from .._io import atomic_write, atomic_write_text
 from ..errors import ExportError
 from .layout import FAIL_FUNCTIONS, HEADER_NAME, FailKind, RunnerStruct, c_header
-from .options import SimulationOptions
-from .plan import Plan
+from .options import RunSetup
 
 __all__ = [
     "build_library",
     "build_runner",
     "compiler_available",
     "want_fast",
-    "RunnerSetup",
     "FastRunner",
     "RUNNER_SOURCE",
     "CFLAGS",
@@ -157,35 +154,20 @@ def _library() -> ctypes.CDLL:
     return lib
 
 
-class RunnerSetup:
-    """A filled :class:`~.layout.RunnerStruct` and the arrays it points into (kept alive
-    together).
+class FastRunner:
+    """Executes a plan in C, writing recorded points into the rows of ``setup``
+    (:class:`~.options.RunSetup`); the interface of :class:`~.pyrunner.PythonRunner`.
 
-    Parameters
+    Attributes
     ----------
-    plan : Plan
-        The stepping plan.
-    instances : sequence of FmuInstance
-        Instantiated components, in the plan's component order.
-    t0 : float
-        Start time in s.
-    opts : SimulationOptions
-        Step, retries, iteration tolerances and recording interval.
-    rec_slots : int array
-        Recorded slots.
-    rows : float64 array
-        C-contiguous, ``capacity x (1 + len(rec_slots))``: the recorded points.
+    struct : RunnerStruct
+        The runner's struct, pointing into the arrays kept by :meth:`array`.
     """
 
-    def __init__(
-        self,
-        plan: Plan,
-        instances: Sequence,
-        t0: float,
-        opts: SimulationOptions,
-        rec_slots: np.ndarray,
-        rows: np.ndarray,
-    ) -> None:
+    def __init__(self, setup: RunSetup) -> None:
+        self.lib = _library()
+        plan, instances, opts = setup.plan, setup.instances, setup.options
+        rec_slots, rows, t0 = setup.rec_slots, setup.rows, opts.start_time
         n = len(instances)
         self.arrays: list[object] = []
 
@@ -263,49 +245,24 @@ class RunnerSetup:
                 inst.function("fmi2FreeFMUstate")(ctypes.c_void_p(inst.component), ctypes.byref(st))
                 self.states[c] = None
 
-
-class FastRunner:
-    """Executes a plan in C (the interface of :class:`~.pyrunner.PythonRunner`).
-
-    Parameters are those of :class:`RunnerSetup`.
-    """
-
-    def __init__(
-        self,
-        plan: Plan,
-        instances: Sequence,
-        t0: float,
-        opts: SimulationOptions,
-        rec_slots: np.ndarray,
-        rows: np.ndarray,
-    ) -> None:
-        self.lib = _library()
-        self.setup = RunnerSetup(plan, instances, t0, opts, rec_slots, rows)
-
     @property
     def n_rows(self) -> int:
         """Rows of ``rows`` written so far."""
-        return int(self.setup.struct.n_rows)
+        return int(self.struct.n_rows)
 
     def init(self) -> bool:
         """Initialise (plan 0) and record point 0; True if the run stopped."""
-        return bool(self.lib.ptczd_master_init(ctypes.byref(self.setup.struct)))
+        return bool(self.lib.ptczd_master_init(ctypes.byref(self.struct)))
 
     def run(self, j_begin: int, j_end: int, n_steps: int) -> bool:
         """Transitions ``j_begin .. j_end - 1`` of a run of ``n_steps``; True if it stopped."""
-        return bool(
-            self.lib.ptczd_master_run(ctypes.byref(self.setup.struct), j_begin, j_end, n_steps)
-        )
+        return bool(self.lib.ptczd_master_run(ctypes.byref(self.struct), j_begin, j_end, n_steps))
 
     def failure(self) -> tuple[int, str, int, int]:
         """Component (-1: the master), function, status and point of the stop."""
-        r = self.setup.struct
+        r = self.struct
         try:
             function = FAIL_FUNCTIONS[FailKind(int(r.fail_kind))]
         except ValueError:
             function = "?"
         return int(r.fail_comp), function, int(r.fail_status), int(r.fail_point)
-
-    def free_states(self) -> None:
-        """Free the FMU states saved for step retries."""
-        self.setup.free_states()

@@ -1,4 +1,4 @@
-"""Options of a co-simulation and its time grid.
+"""Options of a co-simulation, its time grid, and what a runner is given to execute.
 
 The clock is an integer step counter: the communication point ``j`` is ``t_j = t0 + j*h``, and a
 run to ``stop_time`` has :func:`grid_steps` transitions.
@@ -7,10 +7,16 @@ run to ``stop_time`` has :func:`grid_steps` transitions.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-__all__ = ["GRID_TOLERANCE", "SimulationOptions", "grid_steps"]
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .plan import Plan
+
+__all__ = ["GRID_TOLERANCE", "SimulationOptions", "RunSetup", "grid_steps"]
 
 #: Relative mismatch allowed between ``stop_time - start_time`` and a whole number of steps:
 #: a few ulps of the quotient, so that 10 s / 1 ms is accepted and 10 s / 3 ms is not.
@@ -114,3 +120,29 @@ def grid_steps(start_time: float, stop_time: float, step: float) -> int:
             f"number of steps of {step} s ({q:.12g} steps)"
         )
     return int(n)
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """What a runner (:class:`~.pyrunner.PythonRunner`, :class:`~.fastpath.FastRunner`) executes.
+
+    Parameters
+    ----------
+    plan : Plan
+        The stepping plan.
+    instances : sequence of FmuInstance
+        Initialised instances, in the plan's component order.
+    options : SimulationOptions
+        Start time, step, retries, iteration tolerances and recording interval.
+    rec_slots : int array
+        Recorded slots of the plan's value buffer.
+    rows : float64 array
+        C-contiguous, ``capacity x (1 + len(rec_slots))``: time and recorded values of each
+        recorded point, written by the runner.
+    """
+
+    plan: Plan
+    instances: Sequence
+    options: SimulationOptions
+    rec_slots: np.ndarray
+    rows: np.ndarray

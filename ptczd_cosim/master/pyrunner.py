@@ -8,14 +8,9 @@ floating-point operations in the same order, behind the same interface (``init``
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Sequence
 
-import numpy as np
-
-from .instances import FmuInstance
 from .layout import FAIL_FUNCTIONS, FailKind, OpKind
-from .options import SimulationOptions
-from .plan import Plan
+from .options import RunSetup
 from .status import FmiStatus
 
 __all__ = ["PythonRunner"]
@@ -36,38 +31,17 @@ def _failed(status: int) -> bool:
 
 
 class PythonRunner:
-    """Executes a plan with one FMI call per batched op, writing recorded points into ``rows``.
+    """Executes a plan with one FMI call per batched op, writing recorded points into the rows
+    of ``setup`` (:class:`~.options.RunSetup`)."""
 
-    Parameters
-    ----------
-    plan : Plan
-        The stepping plan.
-    instances : sequence of FmuInstance
-        Initialised instances, in the plan's component order.
-    t0 : float
-        Start time in s.
-    opts : SimulationOptions
-        Step, retries, iteration tolerances and recording interval.
-    rec_slots : int array
-        Recorded slots.
-    rows : float64 array
-        ``capacity x (1 + len(rec_slots))``: time and recorded values of each point.
-    """
-
-    def __init__(
-        self,
-        plan: Plan,
-        instances: Sequence[FmuInstance],
-        t0: float,
-        opts: SimulationOptions,
-        rec_slots: np.ndarray,
-        rows: np.ndarray,
-    ) -> None:
-        self.plan, self.inst, self.t0, self.h, self.opts = plan, instances, t0, opts.step, opts
-        self.rows = rows
+    def __init__(self, setup: RunSetup) -> None:
+        plan, instances, opts = setup.plan, setup.instances, setup.options
+        self.plan, self.inst, self.opts = plan, instances, opts
+        self.t0, self.h = opts.start_time, opts.step
+        self.rows = setup.rows
         self.n_rows = 0
         self.v = [0.0] * plan.n_slots
-        self.rec_slots = [int(s) for s in rec_slots]
+        self.rec_slots = [int(s) for s in setup.rec_slots]
         self.last: list[float] | None = None
         self.stop: tuple[int, str, int, int] | None = None
         n = len(instances)

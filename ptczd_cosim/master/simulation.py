@@ -37,7 +37,7 @@ from ..results import SimulationResult
 from ..ssp import SystemStructure, open_system
 from .fastpath import FastRunner, want_fast
 from .instances import FmuInstance
-from .options import SimulationOptions, grid_steps
+from .options import RunSetup, SimulationOptions, grid_steps
 from .plan import build_plan
 from .pyrunner import PythonRunner
 from .status import StepFailure, make_failure
@@ -345,7 +345,7 @@ class Master:
                 )
                 return self._failure
         runner_type = FastRunner if self.use_fast else PythonRunner
-        self._runner = runner_type(self.plan, self.instances, t0, opts, self.rec_slots, rows)
+        self._runner = runner_type(RunSetup(self.plan, self.instances, opts, self.rec_slots, rows))
         stopped = self._runner.init()
         self._n_rows = self._runner.n_rows
         if stopped:
