@@ -115,6 +115,21 @@ class Master:
         Run the compiled fast path (True), the Python engine (False), or the fast path when it
         can be built and the Python engine otherwise ("auto", the default).
 
+    Attributes
+    ----------
+    options : SimulationOptions
+        The options fixed at loading (with the SSD's defaults resolved).
+    system : System
+        The system resolved against its FMUs.
+    plan : Plan
+        The stepping plan.
+    instances : list of FmuInstance
+        One instance per component, in the structure's order.
+    runs : int
+        Runs initialised since loading.
+    stop_time, parameters
+        End time in s and parameter values (component -> variable -> value) of the current run.
+
     Notes
     -----
     Loading (``with Master(...) as m``) opens the system, reads the FMUs, builds the plan and
@@ -166,7 +181,7 @@ class Master:
         self._runner: PythonRunner | FastRunner | None = None
         self._failure: StepFailure | None = None
         self._j = self._n_steps = self._n_rows = 0
-        self.runs = 0  #: runs initialised since loading
+        self.runs = 0
 
     # ------------------------------------------------------------------ loading
     def __enter__(self) -> Master:
@@ -192,7 +207,6 @@ class Master:
         h = de.step if self._step is None else self._step
         if h is None:
             raise ValueError("no step given and the system has no default communication step")
-        #: the fixed options of every run
         self.options = SimulationOptions(
             step=float(h),
             start_time=t0,
