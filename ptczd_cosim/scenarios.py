@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import atomic_write
-from .controller import probing_duration
+from .controllers.interface import probing_duration
 from .errors import ModelError
 
 __all__ = [
@@ -156,7 +156,7 @@ def _vector(component: str, base: str, values: Sequence[float]) -> dict[str, flo
 
 def _controller_parameters(method: str, t_conv: float, phi0, probe, h_ctrl: float,
                            probe_settle: float = PROBE_SETTLE) -> dict[str, float]:
-    from .baselines.gains import DEFAULT_SIGMA_R, design_gains
+    from .controllers.gains import DEFAULT_SIGMA_R, design_gains
 
     gains = design_gains(t_conv, h_ctrl, DEFAULT_SIGMA_R)
     own = {"ours": {"p": P_PAPER, **gains["ptczd"]}, "oznd": gains["oznd"],

@@ -5,7 +5,7 @@ import pytest
 from _closed_loop import A_TRUE, B_QUAD, H_STEP, R0, closed_loop, linear_plant, quadratic_plant
 from _closed_loop import col as _col
 
-from ptczd_cosim.controller import (
+from ptczd_cosim.controllers.ptczd import (
     STATUS_MESSAGES,
     ControllerParams,
     build_controller,

@@ -91,9 +91,9 @@ class FmuRecipe:
 CATALOGUE: dict[str, FmuRecipe] = {
     "cdr_plant": FmuRecipe("ptczd_cosim.plants", "build_cdr", attribute="block"),
     "ctr_plant": FmuRecipe("ptczd_cosim.plants", "build_ctr", attribute="block"),
-    "ptczd_controller": FmuRecipe("ptczd_cosim.controller", "build_controller", {"m": 3, "n": 6}),
-    "oznd_controller": FmuRecipe("ptczd_cosim.baselines.oznd", "build_oznd", {"m": 3, "n": 6}),
-    "akf_controller": FmuRecipe("ptczd_cosim.baselines.akf", "build_akf", {"m": 3, "n": 6}),
+    "ptczd_controller": FmuRecipe("ptczd_cosim.controllers", "build_controller", {"m": 3, "n": 6}),
+    "oznd_controller": FmuRecipe("ptczd_cosim.controllers", "build_oznd", {"m": 3, "n": 6}),
+    "akf_controller": FmuRecipe("ptczd_cosim.controllers", "build_akf", {"m": 3, "n": 6}),
     "reference": FmuRecipe("ptczd_cosim.blocks.reference", "build_reference"),
     "sensor": FmuRecipe("ptczd_cosim.blocks.sensor", "build_sensor"),
     # a root finder inside (MX, cannot be expanded to SX); -O1 for a shorter compile of 2.6 MB C

@@ -36,7 +36,7 @@ def configured_p() -> Fraction:
     import dataclasses
 
     try:
-        from ..controller import ControllerParams
+        from ..controllers.ptczd import ControllerParams
     except ImportError:
         return PAPER_P
     for f in dataclasses.fields(ControllerParams):

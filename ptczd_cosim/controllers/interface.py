@@ -1,10 +1,13 @@
-"""The PTCZD controller block: J_A(0) probing, state estimator (eq. 15), IK solver (eq. 20).
+"""The block interface every controller of the package shares, and its one assembly.
 
-The paper's control system (Sec. III-B to III-D) as one discrete-time
-:class:`~ptczd_cosim.blocks.base.Block` with an explicit state, written once in CasADi. Python
-evaluates it directly (:meth:`Block.simulate`, :meth:`Block.step`); :mod:`ptczd_cosim.fmu`
-compiles the same functions to C. The controller is model-free: it sees only the reference,
-the measured tip position and its first two time derivatives, and its own actuator commands.
+A controller here is model-free: it sees only the reference, the measured tip position and its
+first two time derivatives, the measured actuator signals and its own commands, and it is one
+discrete-time :class:`~ptczd_cosim.blocks.base.Block` with an explicit state, written once in
+CasADi. What differs between the methods (PTCZD of the paper, OZND, AKF) is a typed
+:class:`Method`: its parameters, its Jacobian estimator, the gain and feedback term of its IK law,
+its own state and status checks. :func:`assemble` builds the block of any method around the
+pieces below; :mod:`ptczd_cosim.controllers.ptczd`, :mod:`~ptczd_cosim.controllers.oznd` and
+:mod:`~ptczd_cosim.controllers.akf` are the three methods.
 
 Phases
 ------
@@ -16,64 +19,78 @@ Phases
    ``[t_probe + j T, t_probe + (j+1) T)`` with ``T = probe_settle``; the segment is read from the
    time argument, never from an accumulated clock. Control starts at
    ``t_probe + (2 n + 1) T`` (:func:`probing_duration`).
-2. **Control**. At the first control step the convergence speed ``nu_c`` is fixed from the error
-   at that instant (eq. 21); thereafter each step of length ``h`` does:
+2. **Control**. At the first control step the method's IK gain ``nu_c`` is fixed from the error
+   at that instant (for PTCZD the convergence speed of eq. 21); thereafter each step of length
+   ``h`` does:
 
-   a. *Estimator* (eq. 15), explicit Euler in ``substeps`` sub-steps, data held at their sampled
-      values: ``J_A += dt (r_a_ddot - J_A phi_ddot + nu_s H(r_a_dot - J_A phi_dot)) pinv(phi_dot)``.
-      With ``actuator_feedback = 0`` (the paper's idealisation) ``phi_dot`` is the command rate
-      the block issued at this instant (the previous step's final rate of eq. 20, an output) and
-      ``phi_ddot`` its backward difference over the previous step; with
-      ``actuator_feedback = 1`` they are the measured actuator rate and acceleration inputs
-      ``phi_a_dot``, ``phi_a_ddot`` (encoders). Motor position loops lag their commands by a few
-      milliseconds; fed with its own commands, eq. (15) reads that lag as a Jacobian error, so on
-      a plant with real actuators the measured signals are the ones to use.
-      ``pinv(v) = v^T / |v|^2`` and, as the Moore-Penrose inverse of a zero vector, 0 when
-      ``|v| <= phi_dot_min`` (guard: the point-to-point task comes to rest; as ``phi_dot -> 0``
-      the finite-time activation turns rounding-level estimator errors into updates of order
-      ``|eps|^(2p-1) / |phi_dot|``, so without the guard J_A drifts in the last instants of the
-      approach; the default 1e-9 actuator units/s keeps that drift near 1e-10).
-   b. *IK solver* (eq. 20), classical RK4 in ``substeps`` sub-steps on the predicted error
-      ``e(s) = r_d + r_d_dot s + r_d_ddot s^2 / 2 - (r_a + J_A (phi(s) - phi_k))``, ``0 <= s <= h``,
-      with the freshly updated ``J_A``: the sampled-data version of
-      ``phi_dot = pinv(J_A) (r_d_dot + nu_c H(e))``. ``r_d_ddot`` is the backward difference of
-      the sampled reference rate (0 on the first control step). With ``J_A`` equal to the true
-      Jacobian of a linear plant, ``e`` then follows eq. (17) up to the RK4 and reference-prediction
-      errors, so it reaches zero by ``t_c``.
-   c. *Outputs*: ``phi`` (after the actuator-limit guard), ``phi_dot`` = eq. (20) at the end of
-      the step, ``phi_ddot`` its backward difference.
+   a. *Estimator*: the method's update of J_A from the data of this instant
+      (:attr:`Method.estimator`). The actuator position, rate and acceleration it sees
+      (:attr:`StepContext.phi_e` ...) are, with ``actuator_feedback = 0`` (the paper's
+      idealisation), the block's own command, command rate (the previous step's final rate of
+      the IK law, an output) and its backward difference over the previous step; with
+      ``actuator_feedback = 1`` the measured actuator inputs ``phi_a``, ``phi_a_dot``,
+      ``phi_a_ddot`` (encoders). Motor position loops lag their commands by a few milliseconds;
+      fed with its own commands, an estimator reads that lag as a Jacobian error, so on a plant
+      with real actuators the measured signals are the ones to use. The zeroing-dynamics
+      estimator of eq. (15) and of the OZND is :func:`znd_estimator`.
+   b. *IK solver* (the structure of eq. 20), classical RK4 in ``substeps`` sub-steps on the
+      predicted error ``e(s) = r_d + r_d_dot s + r_d_ddot s^2 / 2 - (r_a + J_A (phi(s) - phi_k))``,
+      ``0 <= s <= h``, with the freshly updated ``J_A``: the sampled-data version of
+      ``phi_dot = pinv(J_A) (r_d_dot + F(e))`` with the method's feedback term ``F``
+      (:attr:`Method.feedback`; ``nu_c H(e)`` for eq. 20). ``r_d_ddot`` is the backward
+      difference of the sampled reference rate (0 on the first control step).
+   c. *Outputs*: ``phi`` (after the actuator-limit guard), ``phi_dot`` = the IK law at the end of
+      the step, ``phi_ddot`` its backward difference, ``J_A``, ``e = r_d - r_a`` (eq. 16),
+      ``epsilon = r_a_dot - J_A phi_dot`` (eq. 12), ``phase`` and ``nu_c``.
 
 Guards (named parameters; with the defaults none is active in the paper's scenarios, so the
 paper's behaviour is recovered):
 
-* ``phi_dot_min``: pseudo-inverse of ``phi_dot`` in eq. (15) taken as 0 below this norm.
-* ``manip_min``, ``damping_max``: damped least squares for a near-singular ``J_A`` in eq. (20)
+* ``phi_dot_min``: pseudo-inverse of ``phi_dot`` in eq. (15) taken as 0 below this norm
+  (:func:`znd_estimator`); the AKF skips its measurement update below ``phi_dot_min h``.
+* ``manip_min``, ``damping_max``: damped least squares for a near-singular ``J_A`` in the IK law
   (Nakamura and Hanafusa's variable damping): with manipulability ``w = sqrt(det(J_A J_A^T))``,
   ``pinv(J_A) = J_A^T (J_A J_A^T + lambda^2 I)^-1`` with
   ``lambda = damping_max (1 - w / manip_min)`` for ``w < manip_min`` and 0 otherwise.
 * ``phi_min[i]``, ``phi_max[i]``: actuator position limits (commands are clipped);
-  ``phi_dot_max[i]``: rate limits (the rate vector of eq. 20 is scaled down uniformly, keeping
-  its direction).
+  ``phi_dot_max[i]``: rate limits (the rate vector of the IK law is scaled down uniformly,
+  keeping its direction).
+
+Status: ``status(t, x, u, p)`` is the 1-based index into :attr:`Block.status_messages` of the
+first failing check (0 if none): an input that is not finite, then the method's own checks,
+then the shared parameters (:func:`status_messages`).
+
+The default stop time of every controller block is ``probing_duration + t_conv + 1 s``, with
+the PTCZD block's t_c or the t_c the baselines' gains are designed for
+(:func:`~ptczd_cosim.controllers.gains.design_gains`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
-from .blocks.base import Block, Variable, matrix_variables, vector_variables
-from .ptczd import activation, check_p, convergence_speed
+from ..blocks.base import Block, Variable, matrix_variables, vector_variables
+from .gains import DEFAULT_SIGMA_R, DEFAULT_STEP, DEFAULT_T_CONV, design_gains
 
 __all__ = [
-    "ControllerParams", "SharedParams", "build_controller", "probing_duration", "STATUS_MESSAGES",
+    "SharedParams",
+    "Probing",
+    "StepContext",
+    "Method",
+    "Estimator",
+    "assemble",
+    "znd_estimator",
+    "probing_duration",
+    "status_messages",
 ]
 
-#: status messages of the checks every controller on this interface makes (first and last;
-#: shared with :mod:`ptczd_cosim.baselines`)
+#: status messages of the checks every controller on this interface makes (first and last)
 _STATUS_HEAD = ("an input is NaN or Inf",)
 _STATUS_TAIL = (
     "every probe_delta[i] must be non-zero",
@@ -83,17 +100,27 @@ _STATUS_TAIL = (
 )
 
 
-STATUS_MESSAGES = (
-    *_STATUS_HEAD,
-    "p must satisfy 0.5 < p < 1 (eq. 2)",
-    "t_conv must be > 0 s",
-    "nu_s must be >= 1/t_conv (Sec. III-D)",
-    *_STATUS_TAIL,
-)
+def status_messages(own: Sequence[str]) -> tuple[str, ...]:
+    """The status messages of a controller block whose method's own checks say ``own``: the
+    input check first, then ``own``, then the checks of the shared parameters."""
+    return (*_STATUS_HEAD, *own, *_STATUS_TAIL)
 
 
 def probing_duration(n: int, probe_settle: float) -> float:
-    """Length in s of the J_A(0) probing phase for ``n`` actuators: ``(2 n + 1) probe_settle``."""
+    """Length of the J_A(0) probing phase (Sec. III-D) for ``n`` actuators.
+
+    Parameters
+    ----------
+    n : int
+        Number of actuators.
+    probe_settle : float
+        Hold time of each probing segment, s.
+
+    Returns
+    -------
+    float
+        ``(2 n + 1) probe_settle``, s: one rest segment, then a probe and a rest per actuator.
+    """
     return (2 * n + 1) * probe_settle
 
 
@@ -106,8 +133,12 @@ def _vec(value: float | Sequence[float], n: int, name: str) -> tuple[float, ...]
 
 @dataclass(frozen=True)
 class SharedParams:
-    """The probing and guard parameters of every controller on this block interface (the
-    PTCZD controller here, the baselines of :mod:`ptczd_cosim.baselines`).
+    """The probing and guard parameters of every controller on this block interface, and the
+    convergence time that sets its default stop time.
+
+    A method's parameters subclass this one, add their own fields, and override
+    :meth:`_check_own` and :meth:`own_variables`; :data:`design_key` names the entry of
+    :func:`~ptczd_cosim.controllers.gains.design_gains` that holds its gains.
 
     Parameters
     ----------
@@ -135,7 +166,15 @@ class SharedParams:
         1: it takes the measured actuator signals ``phi_a``, ``phi_a_dot``, ``phi_a_ddot``
         (encoders; needed with real motor loops, whose lag the estimator would otherwise read
         as a Jacobian error).
+    t_conv : float
+        Convergence time t_c in s (> 0): the PTCZD block's predefined time of eq. (21) (a
+        block parameter there); for the baselines the t_c their gains are designed for
+        (:func:`~ptczd_cosim.controllers.gains.design_gains`), which sets only the block's
+        default stop time ``probing_duration + t_conv + 1 s``.
     """
+
+    #: key of the method's gains in ``design_gains()`` (set by each method's subclass)
+    design_key: ClassVar[str] = ""
 
     n: int = 6
     m: int = 3
@@ -150,11 +189,23 @@ class SharedParams:
     phi_max: float | Sequence[float] = 1e6
     phi_dot_max: float | Sequence[float] = 1e6
     actuator_feedback: int = 0
+    t_conv: float = DEFAULT_T_CONV
 
     def __post_init__(self) -> None:
         _check_dimensions(self)
+        if not (math.isfinite(self.t_conv) and self.t_conv > 0):
+            raise ValueError(f"t_conv = {self.t_conv!r}; expected a finite number > 0 s")
         self._check_own()
         _check_probing_and_guards(self)
+
+    @classmethod
+    def designed(cls, t_conv: float = DEFAULT_T_CONV, h: float = DEFAULT_STEP,
+                 sigma_r: float = DEFAULT_SIGMA_R, **fields):
+        """The parameters with the gains :func:`~ptczd_cosim.controllers.gains.design_gains`
+        gives for the convergence time ``t_conv`` (s), control period ``h`` (s) and
+        measurement noise ``sigma_r`` (m); ``fields`` sets the other fields."""
+        gains = design_gains(t_conv, h, sigma_r)[cls.design_key]
+        return cls(**{**gains, "t_conv": float(t_conv), **fields})
 
     def _check_own(self) -> None:
         """The method's own checks (overridden)."""
@@ -167,44 +218,6 @@ class SharedParams:
         """The block's parameter variables: the method's own, then the shared ones, with these
         values as start values."""
         return (*self.own_variables(), *_probing_and_guard_variables(self))
-
-
-@dataclass(frozen=True)
-class ControllerParams(SharedParams):
-    """Default values of the PTCZD controller's tunable parameters: those of
-    :class:`SharedParams` and
-
-    Parameters
-    ----------
-    p : float
-        PTCZD parameter, 0.5 < p < 1 (eq. 2); the paper uses 0.9.
-    t_conv : float
-        Predefined convergence time t_c in s (eq. 21).
-    nu_s : float
-        Estimator convergence speed in 1/s, >= 1/t_conv (Sec. III-D).
-    """
-
-    p: float = 0.9
-    t_conv: float = 1.0
-    nu_s: float = 1.0
-
-    def _check_own(self) -> None:
-        check_p(self.p)
-        if not (math.isfinite(self.t_conv) and self.t_conv > 0):
-            raise ValueError(f"t_conv = {self.t_conv!r}; expected a finite number > 0 s")
-        if not (math.isfinite(self.nu_s) and self.nu_s * self.t_conv >= 1.0):
-            raise ValueError(
-                f"nu_s = {self.nu_s!r}; expected nu_s >= 1/t_conv = {1 / self.t_conv:g} 1/s "
-                "(Sec. III-D)"
-            )
-
-    def own_variables(self) -> tuple[Variable, ...]:
-        return (
-            Variable("p", "1", "PTCZD parameter p of eq. (2), 0.5 < p < 1", self.p, 0.5, 1.0),
-            Variable("t_conv", "s", "predefined convergence time t_c (eq. 21)", self.t_conv, 0.0),
-            Variable("nu_s", "1/s", "estimator convergence speed nu_s >= 1/t_c (eq. 15)",
-                     self.nu_s, 0.0),
-        )
 
 
 def _check_dimensions(par) -> None:
@@ -296,10 +309,7 @@ def _dls_pinv(J, manip_min, damping_max):
 
 
 # ------------------------------------------------------------------------------------------
-# Pieces shared by every controller on this block interface (the PTCZD controller here and the
-# comparison controllers of :mod:`ptczd_cosim.baselines`): ports, the state entries of the
-# probing phase and of the IK solver, the probing bookkeeping, the sampled-data IK step and
-# the status checks of the shared parameters.
+# ports, state, probing, IK step, status
 
 def _input_sizes(m: int, n: int) -> dict[str, int]:
     return {"r_d": m, "r_d_dot": m, "r_a": m, "r_a_dot": m, "r_a_ddot": m,
@@ -351,8 +361,9 @@ def _output_vector(X, U, P, J_A, n: int):
 
 
 @dataclass(frozen=True)
-class _Probing:
-    """Symbolic results of one step of the probing bookkeeping (:func:`_probing_step`)."""
+class Probing:
+    """Symbolic results of one step of the probing bookkeeping (module docstring, phase 1),
+    handed to a method's estimator in :attr:`StepContext.probing`."""
 
     seg_new: object  #: segment index after this step (time-based, advancing by at most one)
     r_rest: object  #: tip position at the end of the last rest segment
@@ -362,7 +373,7 @@ class _Probing:
     controlling: object  #: 1 from the first control step on
 
 
-def _probing_step(t, X, U, P, J_A, m: int, n: int) -> _Probing:
+def _probing_step(t, X, U, P, J_A, m: int, n: int) -> Probing:
     """The J_A(0) probing schedule (module docstring, phase 1) for the step starting at ``t``."""
     n_seg = _n_segments(n)
     # the segment that the time says; it advances by at most one per step, so that every
@@ -385,10 +396,10 @@ def _probing_step(t, X, U, P, J_A, m: int, n: int) -> _Probing:
         for i in range(n)])
     starting = ca.logic_and(X["seg"] < n_seg, seg_new >= n_seg)
     controlling = seg_new >= n_seg
-    return _Probing(seg_new, r_rest, J_probe, probe_cmd, starting, controlling)
+    return Probing(seg_new, r_rest, J_probe, probe_cmd, starting, controlling)
 
 
-def _control_start(X, U, P, pr: _Probing, nu_start, m: int, n: int):
+def _control_start(X, U, P, pr: Probing, nu_start, m: int, n: int):
     """The data a control step starts from: ``nu_c`` (``nu_start`` on the first control step,
     then held), ``phi``, ``phi_dot``, ``phi_ddot`` (``phi0`` and rest on the first step) and
     ``r_d_ddot`` (the backward difference of the sampled reference rate, 0 on the first step)."""
@@ -400,20 +411,6 @@ def _control_start(X, U, P, pr: _Probing, nu_start, m: int, n: int):
     rdd = ca.if_else(ca.logic_or(starting, X["h_prev"] <= 0), ca.DM.zeros(m),
                      (U["r_d_dot"] - X["r_d_dot_prev"]) / ca.fmax(X["h_prev"], 1e-300))
     return nu_c, phi_k, phi_dot_k, phi_ddot_k, rdd
-
-
-def _znd_estimator(U, P, J_start, phi_dot_k, phi_ddot_k, feedback, dt, substeps: int, n: int):
-    """Zeroing-dynamics Jacobian estimator over one step (module docstring, 2a): explicit Euler
-    of ``J_A' = (r_a_ddot - J_A phi_ddot + feedback(r_a_dot - J_A phi_dot)) pinv(phi_dot)``
-    with the ``phi_dot_min`` guard; ``feedback(eps)`` is ``nu_s H(eps)`` for eq. (15)."""
-    nrm2 = ca.dot(phi_dot_k, phi_dot_k)
-    pinv_v = ca.if_else(nrm2 > P["phi_dot_min"] ** 2, phi_dot_k / ca.fmax(nrm2, 1e-300),
-                        ca.DM.zeros(n)).T
-    JA = J_start
-    for _ in range(substeps):
-        residual = U["r_a_ddot"] - JA @ phi_ddot_k + feedback(U["r_a_dot"] - JA @ phi_dot_k)
-        JA = JA + dt * residual @ pinv_v
-    return JA
 
 
 def _ik_step(U, P, J_ctrl, phi_k, rdd, feedback, h, dt, substeps: int):
@@ -443,7 +440,7 @@ def _ik_step(U, P, J_ctrl, phi_k, rdd, feedback, h, dt, substeps: int):
     return phi, rate(h, phi)
 
 
-def _base_state_next(pr: _Probing, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, nu_c,
+def _base_state_next(pr: Probing, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, nu_c,
                      m: int, n: int):
     """The entries of :func:`_base_state_sizes` after the step."""
     zeros_n = ca.DM.zeros(n)
@@ -473,7 +470,7 @@ def _any(conds):
 def _status_function(t, x, u, par, P, n: int, specific) -> ca.Function:
     """``status(t, x, u, p)``: the code of the first failing check among: an input is not
     finite, then ``specific`` (the controller's own checks), then the shared parameters (in the
-    order of :data:`_STATUS_TAIL`)."""
+    order of :func:`status_messages`)."""
     finite = _any([ca.logic_not(ca.fabs(u[i]) < ca.inf) for i in range(u.numel())])
     checks = [
         finite,
@@ -519,97 +516,203 @@ def _ports(m: int, n: int, ik: str, estimator: str, nu_c: str):
     return inputs, outputs
 
 
-def build_controller(
-    m: int = 3, n: int = 6, params: ControllerParams | None = None, substeps: int = 10
-) -> Block:
-    """Build the PTCZD controller block (model-free; one block serves any robot with m, n).
+
+
+# ------------------------------------------------------------------------------------------
+# the method description and the one assembly
+
+@dataclass(frozen=True)
+class StepContext:
+    """Symbolic data of one control step handed to a method's estimator."""
+
+    t: ca.SX  #: time at the start of the step, s
+    h: ca.SX  #: step length, s
+    dt: ca.SX  #: sub-step ``h / substeps``, s
+    X: Mapping[str, ca.SX]  #: state entries by name
+    U: Mapping[str, ca.SX]  #: inputs by name
+    P: Mapping[str, ca.SX]  #: parameters by name
+    J_A: ca.SX  #: the stored estimate (m x n)
+    probing: Probing  #: the probing bookkeeping of this step
+    phi_k: ca.SX  #: command at the start of the step
+    phi_dot_k: ca.SX  #: command rate at the start of the step
+    phi_ddot_k: ca.SX  #: command acceleration at the start of the step
+    phi_e: ca.SX  #: actuator position the estimator uses (measured or commanded)
+    phi_dot_e: ca.SX  #: actuator rate the estimator uses
+    phi_ddot_e: ca.SX  #: actuator acceleration the estimator uses
+    m: int  #: task-space dimension
+    n: int  #: number of actuators
+    substeps: int  #: sub-steps per step
+
+
+#: ``estimator(ctx) -> (J_ctrl, extra_next)``
+Estimator = Callable[[StepContext], tuple[ca.SX, ca.SX]]
+
+
+@dataclass(frozen=True)
+class Method:
+    """What makes a controller on this interface: its name, parameters, state and laws.
+
+    Attributes
+    ----------
+    name, description : str
+        Block name and description.
+    own_sizes : mapping of str to int
+        Sizes of the method's own parameters, in the order of its ``own_variables()``.
+    extra_state : mapping of str to int
+        Sizes of the method's own state entries, appended to the shared ones.
+    extra_x0 : callable
+        ``extra_x0(P) -> SX``: initial values of ``extra_state``.
+    estimator : callable
+        ``estimator(ctx: StepContext) -> (J_ctrl, extra_next)``: the estimate the IK step of
+        this control step uses and the next values of ``extra_state``.
+    gain : callable
+        ``gain(P, e) -> SX``: the IK gain reported as ``nu_c``, fixed on the first control step
+        from the error ``e = r_d - r_a`` (m) of that instant.
+    feedback : callable
+        ``feedback(P, nu_c) -> (e -> SX)``: the IK feedback term ``F`` of
+        ``phi_dot = pinv(J_A) (r_d_dot + F(e))``.
+    checks : callable
+        ``checks(P) -> list of SX``: the method's own status conditions (1 means bad).
+    messages : tuple of str
+        Status messages of ``checks``, in their order.
+    ik, estimator_ref, nu_c : str
+        Descriptions of the command, of J_A and of the ``nu_c`` output.
+    metadata : mapping
+        Extra facts for the block's metadata.
+    """
+
+    name: str
+    description: str
+    own_sizes: Mapping[str, int]
+    extra_state: Mapping[str, int]
+    extra_x0: Callable[[Mapping[str, ca.SX]], ca.SX | ca.DM]
+    estimator: Estimator
+    gain: Callable[[Mapping[str, ca.SX], ca.SX], ca.SX]
+    feedback: Callable[[Mapping[str, ca.SX], ca.SX], Callable[[ca.SX], ca.SX]]
+    checks: Callable[[Mapping[str, ca.SX]], list]
+    messages: tuple[str, ...]
+    ik: str
+    estimator_ref: str
+    nu_c: str
+    metadata: Mapping[str, object]
+
+
+def znd_estimator(ctx: StepContext, feedback: Callable[[ca.SX], ca.SX]) -> tuple[ca.SX, ca.SX]:
+    """Zeroing-dynamics Jacobian estimator over one control step (eq. 15 and the OZND's).
 
     Parameters
     ----------
+    ctx : StepContext
+        The step's symbolic data.
+    feedback : callable
+        ``feedback(eps)`` of the estimation error ``eps = r_a_dot - J_A phi_dot`` (m/s, eq. 12):
+        ``nu_s H(eps)`` for eq. (15), ``gamma_s Phi(eps)`` for the OZND.
+
+    Returns
+    -------
+    J_ctrl : SX
+        The estimate the IK step uses: the probed J_A(0) on the first control step, else the
+        estimate after ``substeps`` explicit Euler sub-steps of ``dt``.
+    extra_next : DM
+        No state of its own (0 x 1).
+
+    Notes
+    -----
+    ``J_A' = (r_a_ddot - J_A phi_ddot + feedback(r_a_dot - J_A phi_dot)) pinv(phi_dot)``
+    (eq. 15 with ``feedback = nu_s H``), data held at their sampled values,
+    ``pinv(v) = v^T / |v|^2`` and, as the Moore-Penrose inverse of a zero vector, 0 when
+    ``|v| <= phi_dot_min``: as ``phi_dot -> 0`` a finite-time activation turns rounding-level
+    estimator errors into updates of order ``|eps|^(2p-1) / |phi_dot|``, so without the guard
+    J_A drifts in the last instants of a point-to-point approach (the default 1e-9 actuator
+    units/s keeps that drift near 1e-10).
+    """
+    U, P, phi_dot, phi_ddot = ctx.U, ctx.P, ctx.phi_dot_e, ctx.phi_ddot_e
+    nrm2 = ca.dot(phi_dot, phi_dot)
+    pinv_v = ca.if_else(nrm2 > P["phi_dot_min"] ** 2, phi_dot / ca.fmax(nrm2, 1e-300),
+                        ca.DM.zeros(ctx.n)).T
+    JA = ctx.probing.J_probe
+    for _ in range(ctx.substeps):
+        residual = U["r_a_ddot"] - JA @ phi_ddot + feedback(U["r_a_dot"] - JA @ phi_dot)
+        JA = JA + ctx.dt * residual @ pinv_v
+    return ca.if_else(ctx.probing.starting, ctx.probing.J_probe, JA), ca.DM.zeros(0, 1)
+
+
+def assemble(method: Method, params: SharedParams, m: int, n: int, substeps: int) -> Block:
+    """The :class:`~ptczd_cosim.blocks.base.Block` of a controller on this interface.
+
+    Parameters
+    ----------
+    method : Method
+        The method's description.
+    params : SharedParams
+        The method's parameters (start values of the block's tunable parameters);
+        ``params.m`` and ``params.n`` must be ``m`` and ``n``.
     m, n : int
         Task-space dimension and number of actuators.
-    params : ControllerParams, optional
-        Default parameter values (start values of the tunable parameters); ``m`` and ``n`` of
-        ``params`` must match.
     substeps : int
-        Sub-steps per communication step for the estimator (Euler) and the IK solver (RK4).
+        Sub-steps per communication step of the estimator and of the IK solver (RK4), >= 1.
 
     Returns
     -------
     Block
-        Named ``ptczd_controller``; ports as documented in the module docstring.
+        Named ``method.name``: the probing phase, then each step the method's estimator and
+        the shared IK step with the method's feedback law (module docstring). Default step
+        1 ms, default stop ``probing_duration + t_conv + 1`` s.
     """
-    if params is None:
-        params = ControllerParams(n=n, m=m)
     if (params.m, params.n) != (m, n):
         raise ValueError(f"params are for m={params.m}, n={params.n}; the block is m={m}, n={n}")
     if not (isinstance(substeps, int) and substeps >= 1):
         raise ValueError(f"substeps = {substeps!r}; expected an integer >= 1")
-
     pvars = params.variables()
     u_sizes = _input_sizes(m, n)
-    x_sizes = _base_state_sizes(m, n)
-    p_sizes = {"p": 1, "t_conv": 1, "nu_s": 1, **_probing_and_guard_sizes(n)}
+    x_sizes = {**_base_state_sizes(m, n), **method.extra_state}
+    p_sizes = {**method.own_sizes, **_probing_and_guard_sizes(n)}
     nx, nu, npar = sum(x_sizes.values()), sum(u_sizes.values()), sum(p_sizes.values())
-    assert npar == len(pvars)
+    if npar != len(pvars):
+        raise AssertionError(f"{method.name}: {npar} parameter slots for {len(pvars)} variables")
 
     t, h = ca.SX.sym("t"), ca.SX.sym("h")
     x, u, par = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", npar)
     X, U, P = _unpack(x, x_sizes), _unpack(u, u_sizes), _unpack(par, p_sizes)
-    pp = P["p"]
     J_A = ca.reshape(X["J_A"], n, m).T  # row-major storage
 
-    # ---------------------------------------------------------------- outputs
-    e = U["r_d"] - U["r_a"]
-    y = _output_vector(X, U, P, J_A, n)
-    output = ca.Function("output", [t, x, u, par], [y], ["t", "x", "u", "p"], ["y"])
+    output = ca.Function("output", [t, x, u, par], [_output_vector(X, U, P, J_A, n)],
+                         ["t", "x", "u", "p"], ["y"])
 
-    # ---------------------------------------------------------------- probing bookkeeping
     pr = _probing_step(t, X, U, P, J_A, m, n)
-    starting = pr.starting
-
-    # ---------------------------------------------------------------- control step
-    cs = _control_start(X, U, P, pr, convergence_speed(e, pp, P["t_conv"]), m, n)
-    nu_c, phi_k, phi_dot_k, phi_ddot_k, rdd = cs
+    e = U["r_d"] - U["r_a"]
+    nu_c, phi_k, phi_dot_k, phi_ddot_k, rdd = _control_start(
+        X, U, P, pr, method.gain(P, e), m, n)
     dt = h / substeps
-
-    # (a) estimator, eq. (15)
-    _, phi_dot_e, phi_ddot_e = _actuator_signals(U, P, phi_k, phi_dot_k, phi_ddot_k)
-    JA = _znd_estimator(U, P, pr.J_probe, phi_dot_e, phi_ddot_e,
-                        lambda eps: P["nu_s"] * activation(eps, pp), dt, substeps, n)
-    J_ctrl = ca.if_else(starting, pr.J_probe, JA)
-
-    # (b) IK solver, eq. (20), on the predicted error
-    phi, phi_dot_next = _ik_step(U, P, J_ctrl, phi_k, rdd,
-                                 lambda e_s: nu_c * activation(e_s, pp), h, dt, substeps)
-    x_next = _base_state_next(pr, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, nu_c, m, n)
+    ctx = StepContext(t, h, dt, X, U, P, J_A, pr, phi_k, phi_dot_k, phi_ddot_k,
+                      *_actuator_signals(U, P, X["phi"], phi_dot_k, phi_ddot_k),
+                      m=m, n=n, substeps=substeps)
+    J_ctrl, extra_next = method.estimator(ctx)
+    phi, phi_dot_next = _ik_step(U, P, J_ctrl, phi_k, rdd, method.feedback(P, nu_c), h, dt,
+                                 substeps)
+    x_next = ca.vertcat(
+        _base_state_next(pr, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, nu_c, m, n),
+        extra_next,
+    )
     update = ca.Function("update", [t, h, x, u, par], [x_next], ["t", "h", "x", "u", "p"],
                          ["x_next"])
-
-    # ---------------------------------------------------------------- initial state, status
-    init = ca.Function("init", [par], [_base_x0(P, m, n)], ["p"], ["x0"])
-    status = _status_function(t, x, u, par, P, n, [
-        ca.logic_or(pp <= 0.5, pp >= 1),
-        P["t_conv"] <= 0,
-        P["nu_s"] * P["t_conv"] < 1,
-    ])
-    inputs, outputs = _ports(m, n, "eq. 20", "eq. 15",
-                             "convergence speed nu_c of eq. (21), 0 before control")
-    state_names = _state_names(x_sizes)
+    init = ca.Function("init", [par], [ca.vertcat(_base_x0(P, m, n), method.extra_x0(P))],
+                       ["p"], ["x0"])
+    status = _status_function(t, x, u, par, P, n, method.checks(P))
+    inputs, outputs = _ports(m, n, method.ik, method.estimator_ref, method.nu_c)
     return Block(
-        name="ptczd_controller",
-        description="PTCZD model-free controller: J_A(0) probing, estimator eq. (15), "
-        "IK solver eq. (20), after Tan, Yu and Huang",
+        name=method.name,
+        description=method.description,
         inputs=inputs,
         outputs=outputs,
         parameters=pvars,
-        state_names=state_names,
+        state_names=_state_names(x_sizes),
         init=init,
         output=output,
         update=update,
         status=status,
-        status_messages=STATUS_MESSAGES,
+        status_messages=status_messages(method.messages),
         default_step=1e-3,
         default_stop=probing_duration(n, params.probe_settle) + params.t_conv + 1.0,
-        metadata={"m": m, "n": n, "substeps": substeps},
+        metadata={"m": m, "n": n, "substeps": substeps, **method.metadata},
     )

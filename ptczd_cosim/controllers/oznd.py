@@ -1,11 +1,11 @@
 """OZND: the original zeroing-neurodynamics controller the paper compares against (Sec. IV-A-4).
 
 The method of Tan et al. [1] (ref. [25] of the paper) as a
-:class:`~ptczd_cosim.blocks.base.Block` on the interface of the PTCZD controller
-(:mod:`ptczd_cosim.controller`): the same J_A(0) probing phase, the same Jacobian estimator and
-IK structure, but the *original* zeroing dynamics ``xi' = -gamma Phi(xi)`` with constant gains
-and a linear activation ``Phi(z) = z`` (exponential convergence, the paper's eq. (1) with
-``H(z) = z``) instead of the PTCZD model of eq. (2):
+:class:`~ptczd_cosim.controllers.interface.Method` on the shared controller interface
+(:mod:`ptczd_cosim.controllers.interface`): the same J_A(0) probing phase, the same Jacobian
+estimator and IK structure, but the *original* zeroing dynamics ``xi' = -gamma Phi(xi)`` with
+constant gains and a linear activation ``Phi(z) = z`` (exponential convergence, the paper's
+eq. (1) with ``H(z) = z``) instead of the PTCZD model of eq. (2):
 
 .. math::
 
@@ -26,7 +26,7 @@ estimator with the ``phi_dot_min`` guard on ``pinv(phi_dot)``, RK4 sub-steps of 
 predicted error with the DLS, rate and position guards), so that a comparison differs only in
 the method. The output ``nu_c`` reports ``gamma_c`` during control (0 while probing).
 
-Gains: :func:`ptczd_cosim.baselines.gains.design_gains` (``gamma_c = gamma_s = ln(1000)/t_c``:
+Gains: :func:`ptczd_cosim.controllers.gains.design_gains` (``gamma_c = gamma_s = ln(1000)/t_c``:
 the nominal error is down to 1e-3 of its initial value at t_c); its numbers for t_c = 1 s are
 the defaults.
 
@@ -50,11 +50,10 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..blocks.base import Block, Variable
-from ..controller import _znd_estimator
-from ._common import Method, SharedParams, StepContext, assemble
 from .gains import design_gains
+from .interface import Method, SharedParams, StepContext, assemble, znd_estimator
 
-__all__ = ["OzndParams", "build_oznd", "ACTIVATIONS", "sign_bi_power"]
+__all__ = ["OzndParams", "build_oznd", "oznd_method", "ACTIVATIONS", "sign_bi_power"]
 
 #: activations of the OZND (build option)
 ACTIVATIONS = ("linear", "sbp")
@@ -72,7 +71,7 @@ def sign_bi_power(z, r):
 @dataclass(frozen=True)
 class OzndParams(SharedParams):
     """Default values of the OZND controller's parameters (plus the shared probing and guard
-    fields of :class:`~ptczd_cosim.baselines._common.SharedParams`).
+    fields and the design ``t_conv`` of :class:`~ptczd_cosim.controllers.interface.SharedParams`).
 
     Parameters
     ----------
@@ -86,6 +85,8 @@ class OzndParams(SharedParams):
         Exponent r of the sign-bi-power activation, 0 < r < 1 (a block parameter only with
         ``activation="sbp"``).
     """
+
+    design_key = "oznd"
 
     gamma_c: float = _DEFAULT["gamma_c"]
     gamma_s: float = _DEFAULT["gamma_s"]
@@ -114,6 +115,64 @@ class OzndParams(SharedParams):
         return own
 
 
+def oznd_method(params: OzndParams) -> Method:
+    """The OZND method on the shared controller interface.
+
+    Parameters
+    ----------
+    params : OzndParams
+        Its ``activation`` (a build option) selects ``Phi``.
+
+    Returns
+    -------
+    Method
+        Constant gain ``gamma_c``; zeroing-dynamics estimator with ``gamma_s Phi``; IK feedback
+        ``gamma_c Phi(e)``; the checks of the gains (and of ``sbp_r``).
+    """
+    sbp = params.activation == "sbp"
+    own_sizes = {"gamma_c": 1, "gamma_s": 1, **({"sbp_r": 1} if sbp else {})}
+
+    def phi_act(P):
+        return (lambda z: sign_bi_power(z, P["sbp_r"])) if sbp else (lambda z: z)
+
+    def estimator(ctx: StepContext):
+        act, P = phi_act(ctx.P), ctx.P
+        return znd_estimator(ctx, lambda eps: P["gamma_s"] * act(eps))
+
+    def feedback(P, nu_c):
+        act = phi_act(P)
+        return lambda e: nu_c * act(e)
+
+    def checks(P):
+        out = [P["gamma_c"] <= 0, P["gamma_s"] <= 0]
+        if sbp:
+            out.append(ca.logic_or(P["sbp_r"] <= 0, P["sbp_r"] >= 1))
+        return out
+
+    messages = ("gamma_c must be > 0 1/s", "gamma_s must be > 0 1/s")
+    if sbp:
+        messages += ("sbp_r must satisfy 0 < sbp_r < 1",)
+    act_name = "sign-bi-power" if sbp else "linear"
+    return Method(
+        name="oznd_controller",
+        description=f"OZND model-free controller (original zeroing neurodynamics, {act_name} "
+        "activation, constant gains) after Tan et al., Neural Networks 2021; J_A(0) probing "
+        "and interface of the PTCZD controller",
+        own_sizes=own_sizes,
+        extra_state={},
+        extra_x0=lambda P: ca.DM.zeros(0, 1),
+        estimator=estimator,
+        gain=lambda P, e: P["gamma_c"],
+        feedback=feedback,
+        checks=checks,
+        messages=messages,
+        ik="OZND IK law",
+        estimator_ref="OZND estimator",
+        nu_c="constant IK gain gamma_c of the OZND, 0 before control",
+        metadata={"method": "oznd", "activation": params.activation},
+    )
+
+
 def build_oznd(m: int = 3, n: int = 6, params: OzndParams | None = None,
                substeps: int = 10) -> Block:
     """Build the OZND comparison controller (model-free; ports of the PTCZD controller).
@@ -134,48 +193,4 @@ def build_oznd(m: int = 3, n: int = 6, params: OzndParams | None = None,
     """
     if params is None:
         params = OzndParams(m=m, n=n)
-    sbp = params.activation == "sbp"
-    own_sizes = {"gamma_c": 1, "gamma_s": 1, **({"sbp_r": 1} if sbp else {})}
-
-    def phi_act(P):
-        return (lambda z: sign_bi_power(z, P["sbp_r"])) if sbp else (lambda z: z)
-
-    def estimator(ctx: StepContext):
-        act, P = phi_act(ctx.P), ctx.P
-        JA = _znd_estimator(ctx.U, P, ctx.probing.J_probe, ctx.phi_dot_e, ctx.phi_ddot_e,
-                            lambda eps: P["gamma_s"] * act(eps), ctx.dt, substeps, n)
-        return ca.if_else(ctx.probing.starting, ctx.probing.J_probe, JA), ca.DM.zeros(0, 1)
-
-    def feedback(P, nu_c):
-        act = phi_act(P)
-        return lambda e: nu_c * act(e)
-
-    def checks(P):
-        out = [P["gamma_c"] <= 0, P["gamma_s"] <= 0]
-        if sbp:
-            out.append(ca.logic_or(P["sbp_r"] <= 0, P["sbp_r"] >= 1))
-        return out
-
-    messages = ("gamma_c must be > 0 1/s", "gamma_s must be > 0 1/s")
-    if sbp:
-        messages += ("sbp_r must satisfy 0 < sbp_r < 1",)
-    act_name = "sign-bi-power" if sbp else "linear"
-    method = Method(
-        name="oznd_controller",
-        description=f"OZND model-free controller (original zeroing neurodynamics, {act_name} "
-        "activation, constant gains) after Tan et al., Neural Networks 2021; J_A(0) probing "
-        "and interface of the PTCZD controller",
-        own_sizes=own_sizes,
-        extra_state={},
-        extra_x0=lambda P: ca.DM.zeros(0, 1),
-        estimator=estimator,
-        gain=lambda P, e: P["gamma_c"],
-        feedback=feedback,
-        checks=checks,
-        messages=messages,
-        ik="OZND IK law",
-        estimator_ref="OZND estimator",
-        nu_c="constant IK gain gamma_c of the OZND, 0 before control",
-        metadata={"method": "oznd", "activation": params.activation},
-    )
-    return assemble(method, params, m, n, substeps)
+    return assemble(oznd_method(params), params, m, n, substeps)

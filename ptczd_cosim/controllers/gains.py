@@ -1,10 +1,12 @@
 """One gain-design procedure for the three controllers compared in Sec. IV-A-4 of the paper.
 
 :func:`design_gains` turns the user's convergence time ``t_conv`` (the paper's t_c) into the gains
-of the PTCZD controller (:mod:`ptczd_cosim.controller`), of the OZND baseline
-(:mod:`ptczd_cosim.baselines.oznd`) and of the AKF baseline (:mod:`ptczd_cosim.baselines.akf`),
+of the PTCZD controller (:mod:`ptczd_cosim.controllers.ptczd`), of the OZND baseline
+(:mod:`ptczd_cosim.controllers.oznd`) and of the AKF baseline (:mod:`ptczd_cosim.controllers.akf`),
 by the same rule for each: *the nominal error of each loop is down to 1e-3 of its initial value
-(or to zero) at t_c*. Its numbers for ``t_conv = 1 s`` are the blocks' default parameters.
+(or to zero) at t_c*. Its numbers for ``t_conv = 1 s`` are the blocks' default parameters;
+``SharedParams.designed`` (:mod:`ptczd_cosim.controllers.interface`) builds any method's parameters
+from it.
 """
 
 from __future__ import annotations

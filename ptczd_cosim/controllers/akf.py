@@ -1,8 +1,9 @@
 """AKF: adaptive-Kalman-filter Jacobian estimation with pseudo-inverse control (Sec. IV-A-4).
 
-The method of Li et al. [1] (ref. [13] of the paper) as a :class:`~ptczd_cosim.blocks.base.Block` on
-the interface of the PTCZD controller (:mod:`ptczd_cosim.controller`): the same J_A(0) probing
-phase and guards, then once per control period of length ``h``:
+The method of Li et al. [1] (ref. [13] of the paper) as a
+:class:`~ptczd_cosim.controllers.interface.Method` on the shared controller interface
+(:mod:`ptczd_cosim.controllers.interface`): the same J_A(0) probing phase and guards, then once
+per control period of length ``h``:
 
 1. **Kalman filter on vec(J).** State ``x = vec(J_A)`` (row-major, ``m n`` entries), a random
    walk ``x_k = x_{k-1} + w_k``, ``w_k ~ N(0, Q_k)``; measurement the tip displacement over the
@@ -40,7 +41,7 @@ Only measured signals enter: the tip position ``r_a`` and the block's own comman
 (``r_a_dot`` appears only in the diagnostic output ``epsilon`` of eq. 12). The output ``nu_c``
 reports ``gain`` during control (0 while probing).
 
-Gains: :func:`ptczd_cosim.baselines.gains.design_gains` (``gain = ln(1000)/t_c``,
+Gains: :func:`ptczd_cosim.controllers.gains.design_gains` (``gain = ln(1000)/t_c``,
 ``b = exp(-h ln(1000)/t_c)``, ``r_meas = 2 sigma_r^2``); its numbers for t_c = 1 s, 1 kHz and
 0.1 mm noise are the defaults.
 
@@ -63,10 +64,10 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..blocks.base import Block, Variable
-from ._common import Method, SharedParams, StepContext, assemble
 from .gains import design_gains
+from .interface import Method, SharedParams, StepContext, assemble
 
-__all__ = ["AkfParams", "build_akf"]
+__all__ = ["AkfParams", "build_akf", "akf_method"]
 
 _DEFAULT = design_gains()["akf"]
 
@@ -74,7 +75,8 @@ _DEFAULT = design_gains()["akf"]
 @dataclass(frozen=True)
 class AkfParams(SharedParams):
     """Default values of the AKF controller's parameters (plus the shared probing and guard
-    fields of :class:`~ptczd_cosim.baselines._common.SharedParams`).
+    fields and the design ``t_conv`` of
+    :class:`~ptczd_cosim.controllers.interface.SharedParams`).
 
     Parameters
     ----------
@@ -87,6 +89,8 @@ class AkfParams(SharedParams):
     q_rel : float
         Process-noise floor relative to ``(1 - b) max|J_A(0)|^2`` (>= 0, 1).
     """
+
+    design_key = "akf"
 
     gain: float = _DEFAULT["gain"]
     fading: float = _DEFAULT["fading"]
@@ -139,26 +143,21 @@ def _kalman_step(J, Pc, Qc, q_floor, dr, dphi, r_meas, fading, k_meas, m: int, n
     return ca.reshape(x_new, n, m).T, P_new, Q_new, k_meas + 1, P_pred
 
 
-def build_akf(m: int = 3, n: int = 6, params: AkfParams | None = None,
-              substeps: int = 10) -> Block:
-    """Build the AKF comparison controller (model-free; ports of the PTCZD controller).
+def akf_method(m: int, n: int) -> Method:
+    """The AKF method on the shared controller interface.
 
     Parameters
     ----------
     m, n : int
-        Task-space dimension and number of actuators.
-    params : AkfParams, optional
-        Default parameter values; ``m`` and ``n`` must match.
-    substeps : int
-        RK4 sub-steps of the IK law per communication step, as the PTCZD block.
+        Task-space dimension and number of actuators (they size the filter's state).
 
     Returns
     -------
-    Block
-        Named ``akf_controller``.
+    Method
+        Constant gain ``K_c``; the adaptive Kalman filter of the module docstring as estimator,
+        with ``P_cov``, ``Q_cov``, ``q_floor``, ``r_prev``, ``phi_prev`` and ``k_meas`` as its
+        own state; IK feedback ``K_c e``; the checks of its four parameters.
     """
-    if params is None:
-        params = AkfParams(m=m, n=n)
     N = m * n
     extra = {"P_cov": N * N, "Q_cov": N * N, "q_floor": 1, "r_prev": m, "phi_prev": n,
              "k_meas": 1}
@@ -193,7 +192,7 @@ def build_akf(m: int = 3, n: int = 6, params: AkfParams | None = None,
         )
         return J_ctrl, extra_next
 
-    method = Method(
+    return Method(
         name="akf_controller",
         description="AKF model-free controller (adaptive Kalman filter on vec(J), Sage-Husa "
         "process noise with fading factor, pseudo-inverse control) after Li et al., IEEE/ASME "
@@ -213,4 +212,26 @@ def build_akf(m: int = 3, n: int = 6, params: AkfParams | None = None,
         nu_c="constant IK gain K_c of the AKF, 0 before control",
         metadata={"method": "akf"},
     )
-    return assemble(method, params, m, n, substeps)
+
+
+def build_akf(m: int = 3, n: int = 6, params: AkfParams | None = None,
+              substeps: int = 10) -> Block:
+    """Build the AKF comparison controller (model-free; ports of the PTCZD controller).
+
+    Parameters
+    ----------
+    m, n : int
+        Task-space dimension and number of actuators.
+    params : AkfParams, optional
+        Default parameter values; ``m`` and ``n`` must match.
+    substeps : int
+        RK4 sub-steps of the IK law per communication step, as the PTCZD block.
+
+    Returns
+    -------
+    Block
+        Named ``akf_controller``.
+    """
+    if params is None:
+        params = AkfParams(m=m, n=n)
+    return assemble(akf_method(m, n), params, m, n, substeps)

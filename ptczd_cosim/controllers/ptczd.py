@@ -1,0 +1,140 @@
+"""The PTCZD controller of the paper: J_A(0) probing, state estimator (eq. 15), IK solver (eq. 20).
+
+The paper's control system (Sec. III-B to III-D) as a
+:class:`~ptczd_cosim.controllers.interface.Method`, assembled by
+:func:`~ptczd_cosim.controllers.interface.assemble` into a :class:`~ptczd_cosim.blocks.base.Block`:
+the probing phase, ports and guards of the shared interface, and
+
+* **gain**: at the first control step the convergence speed ``nu_c`` is fixed from the error at
+  that instant (eq. 21), so that ``e' = -nu_c H(e)`` reaches 0 by the predefined time ``t_conv``;
+* **estimator** (eq. 15), explicit Euler in ``substeps`` sub-steps, data held at their sampled
+  values: ``J_A += dt (r_a_ddot - J_A phi_ddot + nu_s H(r_a_dot - J_A phi_dot)) pinv(phi_dot)``
+  with the PTCZD activation ``H`` of eq. (2)
+  (:func:`~ptczd_cosim.controllers.interface.znd_estimator`);
+* **IK solver** (eq. 20), ``phi_dot = pinv(J_A) (r_d_dot + nu_c H(e))`` by classical RK4 on the
+  predicted error. With ``J_A`` equal to the true Jacobian of a linear plant, ``e`` then follows
+  eq. (17) up to the RK4 and reference-prediction errors, so it reaches zero by ``t_c``.
+
+Python evaluates the block directly (:meth:`Block.simulate`, :meth:`Block.step`);
+:mod:`ptczd_cosim.fmu` compiles the same functions to C.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..blocks.base import Block, Variable
+from ..ptczd import activation, check_p, convergence_speed
+from .interface import Method, SharedParams, StepContext, assemble, status_messages, znd_estimator
+
+__all__ = ["ControllerParams", "build_controller", "ptczd_method", "STATUS_MESSAGES"]
+
+_OWN_MESSAGES = (
+    "p must satisfy 0.5 < p < 1 (eq. 2)",
+    "t_conv must be > 0 s",
+    "nu_s must be >= 1/t_conv (Sec. III-D)",
+)
+#: status messages of the PTCZD controller block, in the order of its status codes 1, 2, ...
+STATUS_MESSAGES = status_messages(_OWN_MESSAGES)
+
+
+@dataclass(frozen=True)
+class ControllerParams(SharedParams):
+    """Default values of the PTCZD controller's tunable parameters: those of
+    :class:`~ptczd_cosim.controllers.interface.SharedParams` (whose ``t_conv`` is here the
+    block parameter t_c of eq. 21) and
+
+    Parameters
+    ----------
+    p : float
+        PTCZD parameter, 0.5 < p < 1 (eq. 2); the paper uses 0.9.
+    nu_s : float
+        Estimator convergence speed in 1/s, >= 1/t_conv (Sec. III-D).
+    """
+
+    design_key = "ptczd"
+
+    p: float = 0.9
+    nu_s: float = 1.0
+
+    def _check_own(self) -> None:
+        check_p(self.p)
+        if not (math.isfinite(self.nu_s) and self.nu_s * self.t_conv >= 1.0):
+            raise ValueError(
+                f"nu_s = {self.nu_s!r}; expected nu_s >= 1/t_conv = {1 / self.t_conv:g} 1/s "
+                "(Sec. III-D)"
+            )
+
+    def own_variables(self) -> tuple[Variable, ...]:
+        return (
+            Variable("p", "1", "PTCZD parameter p of eq. (2), 0.5 < p < 1", self.p, 0.5, 1.0),
+            Variable("t_conv", "s", "predefined convergence time t_c (eq. 21)", self.t_conv, 0.0),
+            Variable("nu_s", "1/s", "estimator convergence speed nu_s >= 1/t_c (eq. 15)",
+                     self.nu_s, 0.0),
+        )
+
+
+def ptczd_method() -> Method:
+    """The PTCZD method on the shared controller interface.
+
+    Returns
+    -------
+    Method
+        Gain ``nu_c`` of eq. (21) from the error at the first control step and ``t_conv``;
+        estimator eq. (15) with ``nu_s H``; IK feedback ``nu_c H(e)`` of eq. (20); the checks
+        of ``p`` (eq. 2), ``t_conv`` and ``nu_s >= 1/t_conv`` (Sec. III-D).
+    """
+    def estimator(ctx: StepContext):
+        P = ctx.P
+        return znd_estimator(ctx, lambda eps: P["nu_s"] * activation(eps, P["p"]))
+
+    def checks(P):
+        return [ca.logic_or(P["p"] <= 0.5, P["p"] >= 1), P["t_conv"] <= 0,
+                P["nu_s"] * P["t_conv"] < 1]
+
+    return Method(
+        name="ptczd_controller",
+        description="PTCZD model-free controller: J_A(0) probing, estimator eq. (15), "
+        "IK solver eq. (20), after Tan, Yu and Huang",
+        own_sizes={"p": 1, "t_conv": 1, "nu_s": 1},
+        extra_state={},
+        extra_x0=lambda P: ca.DM.zeros(0, 1),
+        estimator=estimator,
+        gain=lambda P, e: convergence_speed(e, P["p"], P["t_conv"]),
+        feedback=lambda P, nu_c: (lambda e: nu_c * activation(e, P["p"])),
+        checks=checks,
+        messages=_OWN_MESSAGES,
+        ik="eq. 20",
+        estimator_ref="eq. 15",
+        nu_c="convergence speed nu_c of eq. (21), 0 before control",
+        metadata={},
+    )
+
+
+def build_controller(
+    m: int = 3, n: int = 6, params: ControllerParams | None = None, substeps: int = 10
+) -> Block:
+    """Build the PTCZD controller block (model-free; one block serves any robot with m, n).
+
+    Parameters
+    ----------
+    m, n : int
+        Task-space dimension and number of actuators.
+    params : ControllerParams, optional
+        Default parameter values (start values of the tunable parameters); ``m`` and ``n`` of
+        ``params`` must match.
+    substeps : int
+        Sub-steps per communication step for the estimator (Euler) and the IK solver (RK4).
+
+    Returns
+    -------
+    Block
+        Named ``ptczd_controller``; ports as documented in
+        :mod:`ptczd_cosim.controllers.interface`.
+    """
+    if params is None:
+        params = ControllerParams(n=n, m=m)
+    return assemble(ptczd_method(), params, m, n, substeps)
