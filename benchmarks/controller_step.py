@@ -12,7 +12,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ptczd_cosim.controllers.ptczd import build_controller
+from ptczd_cosim.controllers import build_controller
 
 
 def per_call(fn, n=2000) -> float:

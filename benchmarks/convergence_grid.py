@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ptczd_cosim import ptczd
-from ptczd_cosim.controllers.ptczd import ControllerParams, build_controller, probing_duration
+from ptczd_cosim.controllers import ControllerParams, build_controller, probing_duration
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _closed_loop import closed_loop  # noqa: E402

@@ -11,9 +11,17 @@ import numpy as np
 import pytest
 from _closed_loop import A_TRUE, B_QUAD, H_STEP, closed_loop, col, linear_plant, quadratic_plant
 
-from ptczd_cosim.controllers import AkfParams, OzndParams, build_akf, build_oznd, design_gains
+from ptczd_cosim.controllers import (
+    AkfParams,
+    ControllerParams,
+    OzndParams,
+    build_akf,
+    build_controller,
+    build_oznd,
+    design_gains,
+    probing_duration,
+)
 from ptczd_cosim.controllers.gains import REDUCTION
-from ptczd_cosim.controllers.ptczd import ControllerParams, build_controller, probing_duration
 from ptczd_cosim.fmu.build import ensure_fmu
 
 SETTLE = 0.01  # probing hold time, s: the linear plant settles at once

@@ -5,12 +5,8 @@ import pytest
 from _closed_loop import A_TRUE, B_QUAD, H_STEP, R0, closed_loop, linear_plant, quadratic_plant
 from _closed_loop import col as _col
 
-from ptczd_cosim.controllers.ptczd import (
-    STATUS_MESSAGES,
-    ControllerParams,
-    build_controller,
-    probing_duration,
-)
+from ptczd_cosim.controllers import ControllerParams, build_controller, probing_duration
+from ptczd_cosim.controllers.ptczd import STATUS_MESSAGES
 from ptczd_cosim.errors import ModelError
 
 SETTLE = 0.01  # probing hold time, s: the linear plant settles at once

@@ -5,7 +5,7 @@ import pytest
 from _closed_loop import plant_loop
 
 from ptczd_cosim.blocks.reference import ReferenceParams, build_reference
-from ptczd_cosim.controllers.ptczd import ControllerParams, build_controller, probing_duration
+from ptczd_cosim.controllers import ControllerParams, build_controller, probing_duration
 from ptczd_cosim.plants import build_cdr
 
 H = 1e-3
