@@ -84,6 +84,24 @@ def test_block_defaults_are_the_designed_gains():
     assert ControllerParams().t_conv == g["ptczd"]["t_conv"]
 
 
+@pytest.mark.parametrize("cls", [ControllerParams, OzndParams, AkfParams])
+@pytest.mark.parametrize("t_conv", [0.5, 2.5])
+def test_designed_parameters_carry_the_designed_gains(cls, t_conv):
+    par = cls.designed(t_conv, h=2e-3, probe_settle=SETTLE)
+    g = design_gains(t_conv, h=2e-3)[cls.design_key]
+    assert {k: getattr(par, k) for k in g} == g
+    assert (par.t_conv, par.probe_settle) == (t_conv, SETTLE)
+
+
+@pytest.mark.parametrize("build, cls", [(build_controller, ControllerParams),
+                                        (build_oznd, OzndParams), (build_akf, AkfParams)])
+def test_one_default_stop_rule_for_every_method(build, cls):
+    """Probing, then the (design) convergence time, then 1 s: the same rule for every block."""
+    for t_conv in (1.0, 2.5):
+        blk = build(params=cls.designed(t_conv, probe_settle=SETTLE))
+        assert blk.default_stop == probing_duration(6, SETTLE) + t_conv + 1.0
+
+
 @pytest.mark.parametrize("kwargs", [{"t_conv": 0.0}, {"h": -1e-3}, {"sigma_r": float("nan")}])
 def test_design_gains_rejects_bad_input(kwargs):
     name = next(iter(kwargs))
@@ -270,12 +288,14 @@ def test_estimators_compared_on_a_changing_jacobian(quadratic_runs, record_prope
         (OzndParams, {"activation": "sbp", "sbp_r": 1.0}, r"sbp_r = 1.0; expected 0 < sbp_r < 1"),
         (OzndParams, {"probe_delta": 0.0}, r"probe_delta = 0.0"),
         (OzndParams, {"n": 0}, r"n = 0"),
+        (OzndParams, {"t_conv": 0.0}, r"t_conv = 0.0; expected a finite number > 0 s"),
         (AkfParams, {"gain": 0.0}, r"gain = 0.0; expected a finite gain > 0"),
         (AkfParams, {"fading": 1.0}, r"fading = 1.0; expected 0 < fading < 1"),
         (AkfParams, {"fading": 0.0}, r"fading = 0.0"),
         (AkfParams, {"r_meas": 0.0}, r"r_meas = 0.0; expected a finite variance > 0"),
         (AkfParams, {"q_rel": -1e-6}, r"q_rel = -1e-06; expected a finite number >= 0"),
         (AkfParams, {"probe_settle": -1.0}, r"probe_settle = -1.0"),
+        (AkfParams, {"t_conv": float("inf")}, r"t_conv = inf; expected a finite number > 0 s"),
         (AkfParams, {"phi_min": 1.0, "phi_max": 0.0}, r"phi_min = 1.0 exceeds phi_max = 0.0"),
     ],
 )
