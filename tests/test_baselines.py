@@ -15,6 +15,7 @@ from ptczd_cosim.controllers import (
     AkfParams,
     ControllerParams,
     OzndParams,
+    SharedParams,
     build_akf,
     build_controller,
     build_oznd,
@@ -91,6 +92,11 @@ def test_designed_parameters_carry_the_designed_gains(cls, t_conv):
     g = design_gains(t_conv, h=2e-3)[cls.design_key]
     assert {k: getattr(par, k) for k in g} == g
     assert (par.t_conv, par.probe_settle) == (t_conv, SETTLE)
+
+
+def test_designed_needs_a_method():
+    with pytest.raises(TypeError, match="SharedParams has no gains"):
+        SharedParams.designed(1.0)
 
 
 @pytest.mark.parametrize("build, cls", [(build_controller, ControllerParams),

@@ -1,5 +1,8 @@
 """The PTCZD controller block in closed loop with a known linear plant."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from _closed_loop import A_TRUE, B_QUAD, H_STEP, R0, closed_loop, linear_plant, quadratic_plant
@@ -154,3 +157,14 @@ def test_estimator_follows_a_changing_jacobian():
     # and the tracking error stays small although the model changed (1.8e-8 m seen)
     e = np.linalg.norm(u[:, 0:3] - u[:, 6:9], axis=1)
     assert e[late].max() <= 1e-6
+
+
+def test_controllers_import_neither_fmpy_nor_matplotlib():
+    """The controllers are symbolic core: loading all three methods pulls in no FMU or plotting
+    library (a fresh interpreter, so that other tests' imports do not count)."""
+    code = ("import sys\n"
+            "from ptczd_cosim.controllers import build_akf, build_controller, build_oznd\n"
+            "print(sorted(m for m in ('fmpy', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"

@@ -101,8 +101,18 @@ _STATUS_TAIL = (
 
 
 def status_messages(own: Sequence[str]) -> tuple[str, ...]:
-    """The status messages of a controller block whose method's own checks say ``own``: the
-    input check first, then ``own``, then the checks of the shared parameters."""
+    """The status messages of a controller block, in the order of its status codes 1, 2, ...
+
+    Parameters
+    ----------
+    own : sequence of str
+        Messages of the method's own checks (:attr:`Method.messages`).
+
+    Returns
+    -------
+    tuple of str
+        The input check first, then ``own``, then the checks of the shared parameters.
+    """
     return (*_STATUS_HEAD, *own, *_STATUS_TAIL)
 
 
@@ -201,9 +211,29 @@ class SharedParams:
     @classmethod
     def designed(cls, t_conv: float = DEFAULT_T_CONV, h: float = DEFAULT_STEP,
                  sigma_r: float = DEFAULT_SIGMA_R, **fields):
-        """The parameters with the gains :func:`~ptczd_cosim.controllers.gains.design_gains`
-        gives for the convergence time ``t_conv`` (s), control period ``h`` (s) and
-        measurement noise ``sigma_r`` (m); ``fields`` sets the other fields."""
+        """A method's parameters with the gains of the one design procedure.
+
+        Parameters
+        ----------
+        t_conv : float
+            Convergence time t_c in s (> 0); also the parameters' ``t_conv``.
+        h : float
+            Control period in s (> 0).
+        sigma_r : float
+            Standard deviation of the tip-position measurement noise in m (> 0).
+        **fields
+            The other fields (probing, guards, dimensions, build options).
+
+        Returns
+        -------
+        SharedParams
+            An instance of the method's class with the gains that
+            :func:`~ptczd_cosim.controllers.gains.design_gains` gives for ``t_conv``, ``h`` and
+            ``sigma_r`` (its entry :data:`design_key`).
+        """
+        if not cls.design_key:
+            raise TypeError(f"{cls.__name__} has no gains; call designed() on a method's "
+                            "parameters (ControllerParams, OzndParams, AkfParams)")
         gains = design_gains(t_conv, h, sigma_r)[cls.design_key]
         return cls(**{**gains, "t_conv": float(t_conv), **fields})
 
@@ -365,12 +395,12 @@ class Probing:
     """Symbolic results of one step of the probing bookkeeping (module docstring, phase 1),
     handed to a method's estimator in :attr:`StepContext.probing`."""
 
-    seg_new: object  #: segment index after this step (time-based, advancing by at most one)
-    r_rest: object  #: tip position at the end of the last rest segment
-    J_probe: object  #: J_A with the column of a probe that just ended filled in
-    probe_cmd: object  #: the actuator command of the probing schedule
-    starting: object  #: 1 on the first control step
-    controlling: object  #: 1 from the first control step on
+    seg_new: ca.SX  #: segment index after this step (time-based, advancing by at most one)
+    r_rest: ca.SX  #: tip position at the end of the last rest segment
+    J_probe: ca.SX  #: J_A with the column of a probe that just ended filled in
+    probe_cmd: ca.SX  #: the actuator command of the probing schedule
+    starting: ca.SX  #: 1 on the first control step
+    controlling: ca.SX  #: 1 from the first control step on
 
 
 def _probing_step(t, X, U, P, J_A, m: int, n: int) -> Probing:
