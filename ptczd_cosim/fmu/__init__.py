@@ -1,4 +1,5 @@
-"""FMU export: standalone FMI 2.0 Co-Simulation FMUs from any :class:`~ptczd_cosim.blocks.base.Block`.
+"""FMU export: standalone FMI 2.0 Co-Simulation FMUs from any
+:class:`~ptczd_cosim.blocks.base.Block`.
 
 * :func:`export_fmu` -- generate (CasADi C + the FMI wrapper), compile, pack one FMU;
 * :func:`ensure_fmu` / :func:`build_all` -- the project's FMUs, with a source-hash cache

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..blocks.base import Block, Variable
 from ..errors import ExportError
+from .model_description import model_description_xml
 
 __all__ = [
     "ExportOptions",
@@ -131,6 +132,18 @@ class Sources:
     initial_dependencies: object
     tunable: object
     options: ExportOptions
+
+    def model_description(self, block: Block) -> str:
+        """``modelDescription.xml`` of ``block`` with these sources' GUID, dependency patterns,
+        tunable mask and C files (:func:`.model_description.model_description_xml`)."""
+        return model_description_xml(
+            block,
+            guid=self.guid,
+            feedthrough=self.feedthrough,
+            initial_dependencies=self.initial_dependencies,
+            tunable=self.tunable,
+            source_files=(MODEL_FILE, WRAPPER_FILE),
+        )
 
 
 def compiler_version(compiler: str = "gcc") -> str:
@@ -291,7 +304,7 @@ def _package_text(name: str) -> str:
     if name.startswith("fmi2"):
         path = resources.files("fmpy") / "c-code" / name
     else:
-        path = resources.files("ptczd_cosim.fmu") / name
+        path = resources.files(__package__) / name
     return path.read_text(encoding="utf-8")
 
 
@@ -330,11 +343,9 @@ def generate_sources(block: Block, options: ExportOptions | None = None) -> Sour
 
     # everything that reaches the FMU, rendered with a placeholder for the GUID (which is
     # derived from the hash): the C sources, the options and compiler, modelDescription.xml
-    from .model_description import model_description_xml  # it imports this module
-
     config0 = _config_header(block, _GUID_PLACEHOLDER, fns, has_jac, tunable, options)
     provisional = Sources(block.name, {}, "", _GUID_PLACEHOLDER, feed, init_dep, tunable, options)
-    xml0 = model_description_xml(block, provisional)
+    xml0 = provisional.model_description(block)
     digest = hashlib.sha256()
     opts = repr(sorted(options.as_dict().items()))
     for part in (model_c, model_h, config0, wrapper, *headers.values(), opts, version, xml0):

@@ -21,7 +21,6 @@ from .._io import atomic_write
 from ..blocks.base import Block
 from ..errors import ExportError
 from .codegen import MODEL_FILE, WRAPPER_FILE, ExportOptions, Sources, generate_sources
-from .model_description import model_description_xml
 
 __all__ = ["export_fmu", "compile_binary", "PLATFORM"]
 
@@ -115,7 +114,7 @@ def export_fmu(
         raise ValueError(
             f"sources are for {sources.model_identifier!r}, not for block {block.name!r}"
         )
-    xml = model_description_xml(block, sources)
+    xml = sources.model_description(block)
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"{block.name}-build-") as tmp:
         so = compile_binary(sources, Path(tmp))

@@ -1,22 +1,22 @@
 """``modelDescription.xml`` (FMI 2.0 Co-Simulation) of a block.
 
 Variables are laid out as the wrapper expects: inputs, outputs, then parameters, with value
-references ``0 .. n-1`` in that order (so ``index = valueReference + 1``). The ``ModelStructure``
-comes from CasADi sparsity patterns computed in :mod:`ptczd_cosim.fmu.codegen`.
+references ``0 .. n-1`` in that order (so ``index = valueReference + 1``). The GUID, the
+``ModelStructure`` (CasADi sparsity patterns) and the source file names are arguments: the code
+generator (:mod:`ptczd_cosim.fmu.codegen`) computes them and hashes this text with its sources.
 """
 
 from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from .._version import __version__
 from ..blocks.base import Block, Variable
 from ..errors import ExportError
-from .codegen import MODEL_FILE, WRAPPER_FILE, Sources
 
 __all__ = ["model_description_xml", "unit_exponents", "LOG_CATEGORIES"]
 
@@ -97,15 +97,44 @@ def _units(variables: Iterable[Variable]) -> list[str]:
     return sorted({v.unit for v in variables if v.unit})
 
 
-def model_description_xml(block: Block, sources: Sources) -> str:
-    """The text of ``modelDescription.xml`` for ``block`` built from ``sources``."""
+def model_description_xml(
+    block: Block,
+    *,
+    guid: str,
+    feedthrough: np.ndarray,
+    initial_dependencies: np.ndarray,
+    tunable: np.ndarray,
+    source_files: Sequence[str],
+) -> str:
+    """The text of ``modelDescription.xml`` for ``block``.
+
+    Parameters
+    ----------
+    block : Block
+        The block described.
+    guid : str
+        The FMU's ``{uuid}``.
+    feedthrough : numpy.ndarray of bool, shape (n_outputs, n_inputs)
+        Output -> input direct dependencies (``ModelStructure/Outputs``).
+    initial_dependencies : numpy.ndarray of bool, shape (n_outputs, n_inputs + n_parameters)
+        Dependencies of the initial outputs on ``[u; p]`` (``ModelStructure/InitialUnknowns``).
+    tunable : numpy.ndarray of bool, shape (n_parameters,)
+        Parameters written ``variability="tunable"``; the others are ``"fixed"``.
+    source_files : sequence of str
+        The C files to compile, in order (``CoSimulation/SourceFiles``).
+
+    Returns
+    -------
+    str
+        The XML document, UTF-8 declaration first, newline-terminated.
+    """
     nu, ny = len(block.inputs), len(block.outputs)
     root = ET.Element(
         "fmiModelDescription",
         {
             "fmiVersion": "2.0",
             "modelName": block.name,
-            "guid": sources.guid,
+            "guid": guid,
             "description": block.description,
             "generationTool": f"ptczd-cosim {__version__}",
             "variableNamingConvention": "structured",
@@ -130,7 +159,7 @@ def model_description_xml(block: Block, sources: Sources) -> str:
         },
     )
     src = ET.SubElement(cs, "SourceFiles")
-    for name in (MODEL_FILE, WRAPPER_FILE):
+    for name in source_files:
         ET.SubElement(src, "File", {"name": name})
 
     variables = (*block.inputs, *block.outputs, *block.parameters)
@@ -160,7 +189,7 @@ def model_description_xml(block: Block, sources: Sources) -> str:
         (block.parameters, {"causality": "parameter", "variability": "tunable",
                             "initial": "exact"}, True),
     )
-    tunable = np.asarray(sources.tunable, dtype=bool)
+    tunable = np.asarray(tunable, dtype=bool)
     vr = 0
     for group, attrs, with_start in kinds:
         for v in group:
@@ -172,8 +201,8 @@ def model_description_xml(block: Block, sources: Sources) -> str:
             vr += 1
 
     ms = ET.SubElement(root, "ModelStructure")
-    feed = np.asarray(sources.feedthrough, dtype=bool).reshape(ny, nu)
-    init_dep = np.asarray(sources.initial_dependencies, dtype=bool).reshape(ny, -1)
+    feed = np.asarray(feedthrough, dtype=bool).reshape(ny, nu)
+    init_dep = np.asarray(initial_dependencies, dtype=bool).reshape(ny, -1)
     if ny:
         outs = ET.SubElement(ms, "Outputs")
         for i in range(ny):
