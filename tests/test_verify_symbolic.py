@@ -23,14 +23,14 @@ P_SAMPLES = [Fraction(51, 100), Fraction(2, 3), Fraction(9, 10), Fraction(99, 10
 
 
 def _mp_eval(expr, z, p):
-    f = sp.lambdify(symbolic._symbols()[:2], expr, "mpmath")
+    f = sp.lambdify(symbolic.sympy_symbols()[:2], expr, "mpmath")
     return f(z, p)
 
 
 @pytest.mark.parametrize("p", P_SAMPLES)
 def test_eq24_against_numerical_derivative(p):
     """dH/dz of the project's H by 40-digit numerical differentiation equals eq. (24)."""
-    z_sym, p_sym, _, _ = symbolic._symbols()
+    z_sym, p_sym, _, _ = symbolic.sympy_symbols()
     H = symbolic.project_activation(z_sym, p_sym)
     rhs = symbolic.paper_dH_eq24(z_sym, p_sym)
     with mpmath.workdps(40):
@@ -45,7 +45,7 @@ def test_eq24_against_numerical_derivative(p):
 def test_bridge_sympy_and_arb_agree_with_casadi():
     """The bridge's sympy expression and arb ball both reproduce CasADi's own evaluation."""
     f = sx_function(ptczd.activation, 2)
-    z_sym, p_sym, _, _ = symbolic._symbols()
+    z_sym, p_sym, _, _ = symbolic.sympy_symbols()
     expr = to_sympy(f, [z_sym, p_sym])
     from flint import arb
 
@@ -112,7 +112,7 @@ def test_negated_activation_fails_sign_check(monkeypatch):
 
 def test_exact_rational_decision_detects_a_wrong_eq24():
     """The exact rational-p procedure says 'not zero' for eq. (24) with a wrong constant."""
-    z, p, _, _ = symbolic._symbols()
+    z, p, _, _ = symbolic.sympy_symbols()
     H = symbolic.project_activation(z, p)
     wrong = sp.diff(H, z) - 2 * symbolic.paper_dH_eq24(z, p)  # factor 2 too many
     s_arg = z ** (2 - 2 * p) + z ** (2 + 2 * p)

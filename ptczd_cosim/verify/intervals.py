@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import VerificationError
 from .certificates import Check
+from .symbolic import exact_p, paper_h, sympy_symbols
 
 __all__ = [
     "DEFAULT_PREC",
@@ -50,7 +51,6 @@ __all__ = [
     "SignSet",
     "LargestDelta",
     "precision",
-    "exact_p",
     "g_terms",
     "g_point",
     "h_point",
@@ -86,17 +86,6 @@ def precision(bits: int) -> Iterator[None]:
         yield
     finally:
         ctx.prec = old
-
-
-def exact_p(p) -> Fraction:
-    """``p`` as an exact fraction (a float is read by its decimal repr: 0.9 -> 9/10)."""
-    try:
-        q = Fraction(repr(p)) if isinstance(p, float) else Fraction(p)
-    except (TypeError, ValueError):
-        raise ValueError(f"p = {p!r}; expected a number with 0.5 < p < 1 (eq. 2)") from None
-    if not (Fraction(1, 2) < q < 1):
-        raise ValueError(f"p = {p!r}; expected 0.5 < p < 1 (eq. 2)")
-    return q
 
 
 def _frac(x) -> Fraction:
@@ -167,9 +156,8 @@ def g_terms() -> tuple[tuple[Any, Any], ...]:
     """
     import sympy as sp
 
-    from .symbolic import _symbols, paper_h
 
-    z, p, _, _ = _symbols()
+    z, p, _, _ = sympy_symbols()
     g = sp.expand(sp.powsimp(sp.expand(z ** (2 * p) * paper_h(z, p))))
     grouped: dict[Any, Any] = {}
     for term in sp.Add.make_args(g):
@@ -198,9 +186,8 @@ class _Coefficients:
 
 
 def _coefficients(p_ball) -> _Coefficients:
-    from .symbolic import _symbols
 
-    p_sym = _symbols()[1]
+    p_sym = sympy_symbols()[1]
     env = {p_sym: p_ball}
     cs, es, zs = [], [], []
     for c, e in g_terms():
@@ -233,9 +220,8 @@ def g_point(z, p) -> Any:
 
 def h_point(z, p) -> Any:
     """Ball enclosing h(z, p) of eq. (25) at z > 0, evaluated directly from eq. (25)."""
-    from .symbolic import _symbols, paper_h
 
-    z_sym, p_sym, _, _ = _symbols()
+    z_sym, p_sym, _, _ = sympy_symbols()
     zb = _arb(z)
     if not zb > 0:
         raise VerificationError(f"h needs z > 0; got {zb}")
@@ -543,9 +529,8 @@ def monotone_claim(p, delta, *, prec: int = DEFAULT_PREC) -> MonotoneResult:
 def _krawczyk_exprs():
     import sympy as sp
 
-    from .symbolic import _symbols, paper_h
 
-    z, p, _, _ = _symbols()
+    z, p, _, _ = sympy_symbols()
     h = paper_h(z, p)
     F = [h, sp.diff(h, p)]
     J = [[sp.diff(f, v) for v in (z, p)] for f in F]
@@ -632,9 +617,8 @@ def _g_point_centered(z: Fraction, p_lo: Fraction, p_hi: Fraction) -> Any:
     """
     from flint import arb, fmpq
 
-    from .symbolic import _symbols
 
-    p_sym = _symbols()[1]
+    p_sym = sympy_symbols()[1]
     pc = (p_lo + p_hi) / 2
     rad = (p_hi - p_lo) / 2
     P = arb(fmpq(pc.numerator, pc.denominator), fmpq(rad.numerator, rad.denominator))
@@ -658,9 +642,8 @@ def _dp_terms() -> dict[tuple[Any, Any], tuple[Any, Any]]:
     """d/dp of each coefficient and exponent of :func:`g_terms`."""
     import sympy as sp
 
-    from .symbolic import _symbols
 
-    p_sym = _symbols()[1]
+    p_sym = sympy_symbols()[1]
     return {(c, e): (sp.diff(c, p_sym), sp.diff(e, p_sym)) for c, e in g_terms()}
 
 

@@ -19,6 +19,7 @@ Two kinds of proof are used:
 
 from __future__ import annotations
 
+from fractions import Fraction
 from functools import cache, lru_cache
 from typing import Any
 
@@ -31,6 +32,8 @@ from .certificates import Check
 
 __all__ = [
     "MAX_EXACT_DENOMINATOR",
+    "exact_p",
+    "sympy_symbols",
     "project_activation",
     "paper_h",
     "paper_dH_eq24",
@@ -57,7 +60,10 @@ def _sp():
 
 
 @lru_cache(maxsize=1)
-def _symbols() -> tuple[Any, Any, Any, Any]:
+def sympy_symbols() -> tuple[Any, Any, Any, Any]:
+    """The positive sympy symbols ``z, p, t, w`` every exact check here and in
+    :mod:`.intervals` is written in (z the error, p of eq. 2, t the parameter of
+    ``p = (1 + 2t)/(2 + 2t)``, w with ``z = w**den(p)``)."""
     sp = _sp()
     z = sp.Symbol("z", positive=True)
     p = sp.Symbol("p", positive=True)
@@ -69,6 +75,23 @@ def _symbols() -> tuple[Any, Any, Any, Any]:
 def _p_of_t(t):
     """p = (1 + 2t)/(2 + 2t) maps t in (0, inf) one-to-one onto p in (1/2, 1)."""
     return (1 + 2 * t) / (2 + 2 * t)
+
+
+def exact_p(p) -> Fraction:
+    """``p`` as an exact fraction (a float is read by its decimal repr: 0.9 -> 9/10).
+
+    Raises
+    ------
+    ValueError
+        Unless 0.5 < p < 1, the range of eq. (2).
+    """
+    try:
+        q = Fraction(repr(p)) if isinstance(p, float) else Fraction(p)
+    except (TypeError, ValueError):
+        raise ValueError(f"p = {p!r}; expected a number with 0.5 < p < 1 (eq. 2)") from None
+    if not (Fraction(1, 2) < q < 1):
+        raise ValueError(f"p = {p!r}; expected 0.5 < p < 1 (eq. 2)")
+    return q
 
 
 @cache
@@ -116,8 +139,6 @@ def _paper_H_eq2(z, p):
 
 def _exact_p(p) -> Any:
     """p as an exact sympy Rational (a float by its decimal repr), checked 0.5 < p < 1."""
-    from .intervals import exact_p
-
     q = exact_p(p)
     return _sp().Rational(q.numerator, q.denominator)
 
@@ -130,7 +151,7 @@ def _is_zero_symbolic(expr) -> bool:
 def _is_zero_rational_p(expr, z, p, q, exp_arg) -> bool:
     """Decide ``expr == 0`` for z > 0 at rational p = q exactly (z = w**den(q), cancel)."""
     sp = _sp()
-    w = _symbols()[3]
+    w = sympy_symbols()[3]
     sub = {p: q}
     e = expr.subs(sub).subs(z, w ** q.q)
     e0 = exp_arg.subs(sub).subs(z, w ** q.q)
@@ -144,7 +165,7 @@ def _is_zero_rational_p(expr, z, p, q, exp_arg) -> bool:
 def check_eq2_transcription() -> Check:
     """The project's H equals an independent transcription of eq. (2), for z > 0 and z < 0."""
     sp = _sp()
-    z, p, _, _ = _symbols()
+    z, p, _, _ = sympy_symbols()
     diffs = {
         "z>0": project_activation(z, p) - _paper_H_eq2(z, p),
         "z<0": project_activation(-z, p) - _paper_H_eq2(-z, p),
@@ -170,7 +191,7 @@ def check_eq24(p=0.9) -> Check:
     For z < 0 the claim is read with |z| (H is odd, so dH/dz is even).
     """
     sp = _sp()
-    z, p_sym, _, _ = _symbols()
+    z, p_sym, _, _ = sympy_symbols()
     q = _exact_p(p)
     H = project_activation(z, p_sym)
     s_arg = z ** (2 - 2 * p_sym) + z ** (2 + 2 * p_sym)
@@ -216,7 +237,7 @@ def check_theorem1(p=0.9) -> Check:
     (d) the project's settling time equals that t_s, and with the project's nu (eq. 2) it is t_c.
     """
     sp = _sp()
-    z, p_sym, _, _ = _symbols()
+    z, p_sym, _, _ = sympy_symbols()
     L, nu, tc = sp.symbols("L nu t_c", positive=True)
     s_paper = L ** (1 - p_sym) + L ** (1 + p_sym)
     integrand7 = -((1 - p_sym) * L ** (-p_sym) + (1 + p_sym) * L**p_sym) / sp.exp(s_paper)
@@ -264,7 +285,7 @@ def check_settling_monotone() -> Check:
     t_s(e_i(0)) <= t_s(e_max(0)) = t_c.
     """
     sp = _sp()
-    z, p_sym, t, _ = _symbols()
+    z, p_sym, t, _ = sympy_symbols()
     nu = sp.Symbol("nu", positive=True)
     t_s = _project("t_s", z, p_sym, nu)
     even = _is_zero_symbolic(t_s - _project("t_s", -z, p_sym, nu))
@@ -289,7 +310,7 @@ def check_zH_positive_symbolic() -> Check:
     quotient of products of positive factors, which sympy's assumption system certifies.
     """
     sp = _sp()
-    z, p_sym, t, _ = _symbols()
+    z, p_sym, t, _ = sympy_symbols()
     expr = z * project_activation(z, p_sym)
     even = _is_zero_symbolic(expr - (-z) * project_activation(-z, p_sym))
     form = sp.together(expr.subs(p_sym, _p_of_t(t)))
