@@ -20,7 +20,7 @@ from ptczd_cosim import ptczd
 from ptczd_cosim.controller import ControllerParams, build_controller, probing_duration
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from _closed_loop import closed_loop  # noqa: E402
+from support.closed_loop import closed_loop  # noqa: E402
 
 P = 0.9
 XI0 = [s * v for v in (1e-6, 1e-3, 0.1, 0.5, 1.0, 2.0, 3.0) for s in (1, -1)]

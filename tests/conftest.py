@@ -1,13 +1,81 @@
-"""Shared test configuration."""
+"""Shared test configuration: hypothesis profiles and the session fixtures.
+
+Everything the suite builds goes to pytest's temporary folders (``tmp_path_factory``), never
+into the checkout: the FMUs of the test blocks and of the project's catalogue are built once per
+session, and the scenarios of ``models/`` are simulated from a copy that sits next to them.
+"""
+
+from __future__ import annotations
 
 import os
+import shutil
+import tempfile
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
+from hypothesis.configuration import set_hypothesis_home_dir
+from support.blocks import BUILDERS
 
-# CI runs property tests derandomized, so a failure is reproducible from the log alone.
+#: The checkout's root (its ``models/`` are read, never written).
+REPO = Path(__file__).resolve().parents[1]
+
+# CI runs property tests derandomized, so a failure is reproducible from the log alone. No
+# example database: a session keeps nothing for the next one (and writes nothing to the checkout).
 settings.register_profile(
-    "ci", derandomize=True, max_examples=200, deadline=None,
+    "ci", derandomize=True, max_examples=200, deadline=None, database=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
-settings.register_profile("dev", max_examples=100, deadline=None)
+settings.register_profile("dev", max_examples=100, deadline=None, database=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+
+HYPOTHESIS_HOME = pytest.StashKey[Path]()
+
+
+def pytest_configure(config) -> None:
+    """Hypothesis's storage (it caches the constants of the code under test while the tests are
+    collected) in a temporary folder instead of ``.hypothesis/`` in the working directory."""
+    config.stash[HYPOTHESIS_HOME] = Path(tempfile.mkdtemp(prefix="ptczd-hypothesis-"))
+    set_hypothesis_home_dir(config.stash[HYPOTHESIS_HOME])
+
+
+def pytest_unconfigure(config) -> None:
+    set_hypothesis_home_dir(None)
+    shutil.rmtree(config.stash[HYPOTHESIS_HOME], ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Every test block of :mod:`support.blocks` exported once per session with
+    :func:`ptczd_cosim.fmu.export_fmu`: name -> FMU path."""
+    from ptczd_cosim.fmu import export_fmu
+
+    root = tmp_path_factory.mktemp("master_fmus")
+    return {name: export_fmu(build(), root / f"{name}.fmu") for name, build in BUILDERS.items()}
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """The session's folder of the project's FMUs, named ``fmus`` (the SSDs of ``models/``
+    reference ``../fmus/<name>.fmu``). Tests build into it with ``ensure_fmu``, whose build
+    cache compiles each FMU once per session."""
+    path = tmp_path_factory.mktemp("project") / "fmus"
+    path.mkdir()
+    return path
+
+
+@pytest.fixture(scope="session")
+def project_models(fmu_dir) -> Path:
+    """A copy of the checkout's ``models/`` next to :func:`fmu_dir`, with every FMU its
+    systems use built, so the scenarios run without writing into the checkout."""
+    from ptczd_cosim.fmu.build import ensure_fmu
+    from ptczd_cosim.ssp import read_ssd
+
+    models = fmu_dir.parent / "models"
+    shutil.copytree(REPO / "models", models)
+    names = {Path(c.source).stem for ssd in sorted(models.glob("*.ssd"))
+             for c in read_ssd(ssd).components}
+    for name in sorted(names):
+        ensure_fmu(name, fmu_dir)
+    return models

@@ -9,7 +9,15 @@ import math
 
 import numpy as np
 import pytest
-from _closed_loop import A_TRUE, B_QUAD, H_STEP, closed_loop, col, linear_plant, quadratic_plant
+from support.closed_loop import (
+    A_TRUE,
+    B_QUAD,
+    H_STEP,
+    closed_loop,
+    col,
+    linear_plant,
+    quadratic_plant,
+)
 
 from ptczd_cosim.baselines import AkfParams, OzndParams, build_akf, build_oznd, design_gains
 from ptczd_cosim.baselines.gains import REDUCTION
@@ -303,9 +311,8 @@ def test_mismatched_dimensions_raise():
 
 
 @pytest.fixture(scope="session")
-def baseline_fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("baseline_fmus")
-    return {name: ensure_fmu(name, d).path for name in ("oznd_controller", "akf_controller")}
+def baseline_fmus(fmu_dir):
+    return {name: ensure_fmu(name, fmu_dir).path for name in ("oznd_controller", "akf_controller")}
 
 
 def _casadi_like_fmpy(block, u_rows, h, p):

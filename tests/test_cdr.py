@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from plant_checks import fd_jacobian, rel_jac_error
+from support.jacobians import fd_jacobian, rel_jac_error
 
 from ptczd_cosim.plants.cdr import CdrParams, build_cdr
 

@@ -321,10 +321,10 @@ N_FMU = 6
 
 
 @pytest.fixture(scope="session")
-def cosserat_fmu(tmp_path_factory):
+def cosserat_fmu(fmu_dir):
     from ptczd_cosim.fmu.build import ensure_fmu
 
-    return ensure_fmu("cdr_cosserat_plant", tmp_path_factory.mktemp("cosserat_fmu")).path
+    return ensure_fmu("cdr_cosserat_plant", fmu_dir).path
 
 
 @pytest.mark.slow

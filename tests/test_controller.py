@@ -2,8 +2,16 @@
 
 import numpy as np
 import pytest
-from _closed_loop import A_TRUE, B_QUAD, H_STEP, R0, closed_loop, linear_plant, quadratic_plant
-from _closed_loop import col as _col
+from support.closed_loop import (
+    A_TRUE,
+    B_QUAD,
+    H_STEP,
+    R0,
+    closed_loop,
+    linear_plant,
+    quadratic_plant,
+)
+from support.closed_loop import col as _col
 
 from ptczd_cosim.controller import (
     STATUS_MESSAGES,
@@ -29,7 +37,7 @@ _quadratic_plant = quadratic_plant
 
 
 def _closed_loop(params: ControllerParams, task: str, t_end: float, plant=_linear_plant):
-    """The PTCZD block in the shared closed-loop harness (tests/_closed_loop.py)."""
+    """The PTCZD block in the shared closed-loop harness (tests/support/closed_loop.py)."""
     t_ctrl = params.t_probe + probing_duration(params.n, params.probe_settle)
     return closed_loop(build_controller(params=params), t_ctrl, task, t_end, plant)
 

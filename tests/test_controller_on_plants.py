@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from _closed_loop import plant_loop
+from support.closed_loop import plant_loop
 
 from ptczd_cosim.blocks.reference import ReferenceParams, build_reference
 from ptczd_cosim.controller import ControllerParams, build_controller, probing_duration

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from plant_checks import fd_jacobian, rel_jac_error
 from scipy.integrate import solve_ivp
+from support.jacobians import fd_jacobian, rel_jac_error
 
 from ptczd_cosim.errors import ModelError
 from ptczd_cosim.plants.ctr import CtrParams, build_ctr, ctr_constraint_messages

@@ -90,13 +90,6 @@ ALL = ["toy", *PROJECT_FMUS]
 
 
 @pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory) -> Path:
-    """One FMU folder per test run: any test module that calls ``ensure_fmu`` on
-    ``getbasetemp() / "fmus"`` reuses what another compiled (the build cache)."""
-    return tmp_path_factory.getbasetemp() / "fmus"
-
-
-@pytest.fixture(scope="session")
 def built(fmu_dir) -> dict[str, tuple[Block, Path]]:
     """Every FMU of the catalogue plus the toy block, compiled once."""
     out = {}

@@ -34,9 +34,8 @@ ATOL = 1e-12
 
 
 @pytest.fixture(scope="module")
-def project(tmp_path_factory):
-    d = tmp_path_factory.mktemp("project_fmus")
-    paths = {c: ensure_fmu(f, d).path for c, f in FMUS.items()}
+def project(fmu_dir):
+    paths = {c: ensure_fmu(f, fmu_dir).path for c, f in FMUS.items()}
     blocks = {c: CATALOGUE[f].block() for c, f in FMUS.items()}
     return paths, blocks
 

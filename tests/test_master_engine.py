@@ -1,4 +1,4 @@
-"""The master against closed forms, with FMUs exported from small blocks (tests/master_blocks.py).
+"""The master against closed forms, with FMUs exported from small blocks (tests/support/blocks.py).
 
 Closed forms used (h the step, t_k = k h, the ramp source r(t) = a t):
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from master_blocks import fmus, make_ssp  # noqa: F401  (fmus is a session fixture)
+from support.blocks import make_ssp
 
 from ptczd_cosim.errors import AlgebraicLoopError
 from ptczd_cosim.master import simulate
@@ -36,7 +36,7 @@ N = 64
 
 
 @pytest.fixture(scope="module")
-def chain(fmus, tmp_path_factory):  # noqa: F811
+def chain(fmus, tmp_path_factory):
     path = tmp_path_factory.mktemp("chain") / "chain.ssp"
     return make_ssp(
         path,
@@ -98,7 +98,7 @@ def test_feedthrough_gain_consistent_at_every_point(chain, algorithm):
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_sample_and_hold_10hz_in_1khz_loop(fmus, tmp_path, algorithm):  # noqa: F811
+def test_sample_and_hold_10hz_in_1khz_loop(fmus, tmp_path, algorithm):
     ssp = make_ssp(
         tmp_path / "hold.ssp",
         fmus,
@@ -123,7 +123,7 @@ def test_sample_and_hold_10hz_in_1khz_loop(fmus, tmp_path, algorithm):  # noqa: 
     np.testing.assert_allclose(r["i.y"], x, rtol=REL_TOL, atol=ABS_TOL)
 
 
-def test_rate_from_the_command_line_overrides_the_ssd(fmus, tmp_path):  # noqa: F811
+def test_rate_from_the_command_line_overrides_the_ssd(fmus, tmp_path):
     ssp = make_ssp(
         tmp_path / "hold2.ssp",
         fmus,
@@ -138,7 +138,7 @@ def test_rate_from_the_command_line_overrides_the_ssd(fmus, tmp_path):  # noqa: 
 
 
 @pytest.fixture(scope="module")
-def loop(fmus, tmp_path_factory):  # noqa: F811
+def loop(fmus, tmp_path_factory):
     path = tmp_path_factory.mktemp("loop") / "loop.ssp"
     return make_ssp(
         path,
@@ -186,7 +186,7 @@ def test_loop_that_does_not_converge_stops_cleanly(loop):
 
 
 @pytest.fixture(scope="module")
-def failing(fmus, tmp_path_factory):  # noqa: F811
+def failing(fmus, tmp_path_factory):
     path = tmp_path_factory.mktemp("failing") / "failing.ssp"
     return make_ssp(
         path,
@@ -297,7 +297,7 @@ def test_cli_run_reports_a_stop_with_exit_status_1(failing, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_initialisation_propagates_start_values_through_feedthrough(fmus, tmp_path, algorithm):  # noqa: F811
+def test_initialisation_propagates_start_values_through_feedthrough(fmus, tmp_path, algorithm):
     """A constant source b through two gains: at t0 already g2.y = k1 k2 b, so the integrator
     behind them integrates k1 k2 b from the first step (x_k = k1 k2 b k h in both schemes)."""
     ssp = make_ssp(
@@ -321,7 +321,7 @@ def test_initialisation_propagates_start_values_through_feedthrough(fmus, tmp_pa
 
 
 @pytest.fixture(scope="module")
-def fragile(fmus, tmp_path_factory):  # noqa: F811
+def fragile(fmus, tmp_path_factory):
     path = tmp_path_factory.mktemp("fragile") / "fragile.ssp"
     return make_ssp(
         path,

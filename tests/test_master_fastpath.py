@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import pytest
-from master_blocks import fmus, make_ssp  # noqa: F401  (fmus is a session fixture)
+from support.blocks import make_ssp
 
 from ptczd_cosim.master import simulate
 from ptczd_cosim.master.fastpath import build_runner
 
 
 @pytest.fixture(scope="module")
-def systems(fmus, tmp_path_factory):  # noqa: F811
+def systems(fmus, tmp_path_factory):
     d = tmp_path_factory.mktemp("fast")
     chain = make_ssp(
         d / "chain.ssp",

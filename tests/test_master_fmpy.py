@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssv as fmpy_read_ssv
-from master_blocks import fmus  # noqa: F401  (fmus is a session fixture)
 
 from ptczd_cosim.master import simulate
 from ptczd_cosim.ssp import (
@@ -29,7 +28,7 @@ from ptczd_cosim.ssp import (
 
 
 @pytest.fixture(scope="module")
-def ssp(fmus, tmp_path_factory):  # noqa: F811
+def ssp(fmus, tmp_path_factory):
     io = (Connector("u", "input"), Connector("y", "output"))
     params = ParameterSet("params", {"src.a": 1.5, "osc.w": 3.0})
     s = SystemStructure(

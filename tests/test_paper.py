@@ -5,13 +5,11 @@ import csv
 import json
 import math
 import re
-from pathlib import Path
 
 import pytest
 
 from ptczd_cosim import paper, scenarios
 
-REPO = Path(__file__).resolve().parents[1]
 # 3 s of task time after the 1.3 s probing phase: enough for t_c = 1 s and the t_c = 0.5 s
 # sweep point; the t_c = 2, 5 s points and the 5 s point-to-point task end before their t_c and
 # report no steady state (NaN), which the test checks too
@@ -19,9 +17,9 @@ STOP = 4.3
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study(tmp_path_factory, project_models, fmu_dir):
     out = tmp_path_factory.mktemp("paper")
-    outcomes = paper.run_paper(out, REPO / "models", REPO / "fmus", seeds=2, figures=True,
+    outcomes = paper.run_paper(out, project_models, fmu_dir, seeds=2, figures=True,
                                stop_time=STOP, progress=False)
     return out, {o.key: o for o in outcomes}
 
@@ -71,9 +69,9 @@ def test_report_numbers_come_from_result_files(study):
         assert (out / link).stat().st_size > 0
 
 
-def test_finished_runs_are_reused(study):
+def test_finished_runs_are_reused(study, project_models, fmu_dir):
     out, runs = study
-    again = paper.run_paper(out, REPO / "models", REPO / "fmus", seeds=2, figures=False,
+    again = paper.run_paper(out, project_models, fmu_dir, seeds=2, figures=False,
                             stop_time=STOP, progress=False)
     assert all(o.reused for o in again)
     assert {o.key: o.e_rmse for o in again} == pytest.approx({k: o.e_rmse for k, o in runs.items()},

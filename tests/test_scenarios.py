@@ -12,12 +12,11 @@ from ptczd_cosim.master import simulate
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_models_are_what_the_generator_writes(tmp_path):
+def test_models_are_what_the_generator_writes(tmp_path, fmu_dir):
     """models/*.ssd and *.ssv are the source of truth; they must be the generator's output
     (regenerate with ``python -c "from ptczd_cosim.scenarios import write_models;
     write_models()"`` after changing a scenario)."""
     out = tmp_path / "models"
-    fmu_dir = REPO / "fmus"
     written = scenarios.write_models(out, fmu_dir)
     assert {p.stem for p in written} == {p.stem for p in (REPO / "models").glob("*.ssd")}
     for p in written:
@@ -43,11 +42,11 @@ def test_bad_names_and_parameters():
         sc.updated({"t_conv": 1.0})
 
 
-def test_ctr_point_with_a_short_t_conv_converges_before_it():
+def test_ctr_point_with_a_short_t_conv_converges_before_it(project_models):
     """The 5 s task is too long for the default suite; with t_c = 1 s (nu_s = 1) the same
     system must still settle before t_c."""
     sc = scenarios.scenario("ctr_point")
-    res = simulate(REPO / "models" / "ctr_point.ssd", stop_time=sc.t_control + 2.0,
+    res = simulate(project_models / "ctr_point.ssd", stop_time=sc.t_control + 2.0,
                    parameters={"controller.t_conv": 1.0, "controller.nu_s": 1.0})
     assert res.completed, res.reason
     tau = res.time - sc.t_control

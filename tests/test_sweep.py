@@ -12,7 +12,6 @@ from ptczd_cosim.master import simulate
 from ptczd_cosim.master.loaded import LoadedSystem
 from ptczd_cosim.metrics import tracking_metrics
 from ptczd_cosim.sweep import (
-    DEFAULT_MODELS_DIR,
     METRIC_SIGNALS,
     Sample,
     SweepSpec,
@@ -22,17 +21,20 @@ from ptczd_cosim.sweep import (
     run_sweep,
 )
 
-SYSTEM = DEFAULT_MODELS_DIR / "cdr_lissajous.ssd"
+#: the swept system, in the session's copy of models/ (``project_models``, tests/conftest.py)
+SYSTEM = "cdr_lissajous.ssd"
 #: 2.5 s: probing ends at 1.3 s, so 1.2 s of task time, past the design t_c = 1 s (steady state)
 STOP = 2.5
 #: the controller's p must lie in [0.5, 1]: 0.3 fails at initialisation
 P_BAD = 0.3
 
 
-def small_spec(**kw):
-    """4 runs: p in {0.9 (the paper's), 0.3 (out of range)} x 2 noise seeds; 2 fail."""
+def small_spec(models_dir=None, **kw):
+    """4 runs: p in {0.9 (the paper's), 0.3 (out of range)} x 2 noise seeds; 2 fail.
+    ``models_dir``: the session's ``project_models`` for a spec that is planned or run."""
     base = dict(
         scenario="cdr_lissajous",
+        models_dir=models_dir,
         grid={"controller.p": [0.9, P_BAD]},
         random={"sensor.seed": Sample("integers", 1, 10_000)},
         samples=2,
@@ -59,8 +61,8 @@ def client():
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory):
-    return run_sweep(small_spec(), tmp_path_factory.mktemp("serial"), workers=0)
+def serial(tmp_path_factory, project_models):
+    return run_sweep(small_spec(project_models), tmp_path_factory.mktemp("serial"), workers=0)
 
 
 def outcome(result):
@@ -68,10 +70,11 @@ def outcome(result):
     return {r["run_id"]: (r["status"], r["metrics"]) for r in result.records}
 
 
-def test_serial_metrics_match_a_fresh_simulation(serial):
+def test_serial_metrics_match_a_fresh_simulation(serial, project_models):
     # second path to the same numbers: simulate() loads the FMUs afresh, no reset, no sweep code
     rec = next(r for r in serial.records if r["status"] == "completed")
-    res = simulate(SYSTEM, stop_time=STOP, record=METRIC_SIGNALS, parameters=rec["parameters"])
+    res = simulate(project_models / SYSTEM, stop_time=STOP, record=METRIC_SIGNALS,
+                   parameters=rec["parameters"])
     t_control = res.metadata["parameters"]["reference"]["t_start"]
     m = tracking_metrics(
         res.time - t_control,
@@ -102,8 +105,8 @@ def test_failed_runs_are_recorded(serial):
         assert ("[0.5, 1]" in row["error"]) == bad
 
 
-def test_cluster_and_resumed_runs_equal_serial(serial, client, tmp_path):
-    spec = small_spec()
+def test_cluster_and_resumed_runs_equal_serial(serial, client, tmp_path, project_models):
+    spec = small_spec(project_models)
     on_cluster = run_sweep(spec, tmp_path / "cluster", client=client)
     assert outcome(on_cluster) == outcome(serial)
     # interrupted after 2 runs, then resumed: the done runs are skipped, the rest run
@@ -125,24 +128,25 @@ def test_cluster_and_resumed_runs_equal_serial(serial, client, tmp_path):
     assert max(r["worker_runs"] for r in on_cluster.records) >= 2
 
 
-def test_exception_in_a_run_is_recorded(tmp_path):
+def test_exception_in_a_run_is_recorded(tmp_path, project_models):
     # 2.5005 s is not a whole number of 1 ms steps: the master raises inside every run
-    res = run_sweep(small_spec(stop_time=2.5005, grid={"controller.p": [0.9]}), tmp_path, workers=0)
+    spec = small_spec(project_models, stop_time=2.5005, grid={"controller.p": [0.9]})
+    res = run_sweep(spec, tmp_path, workers=0)
     assert res.complete and len(res.records) == 2
     for rec in res.records:
         assert rec["status"] == "failed"
         assert rec["error"].startswith("ValueError") and "whole number of steps" in rec["error"]
 
 
-def test_existing_cluster_by_scheduler_address(serial, client, tmp_path):
+def test_existing_cluster_by_scheduler_address(serial, client, tmp_path, project_models):
     # --scheduler ADDRESS: a new client of a running cluster (the module's)
-    res = run_sweep(small_spec(), tmp_path, scheduler=client.scheduler.address)
+    res = run_sweep(small_spec(project_models), tmp_path, scheduler=client.scheduler.address)
     assert outcome(res) == outcome(serial)
 
 
-def test_half_written_record_is_rerun(serial, tmp_path):
+def test_half_written_record_is_rerun(serial, tmp_path, project_models):
     out = tmp_path / "s"
-    spec = small_spec(output="metrics")
+    spec = small_spec(project_models, output="metrics")
     run_sweep(spec, out, workers=0, limit=1)
     (done,) = list((out / "runs").glob("*.json"))
     before = json.loads(done.read_text())
@@ -157,12 +161,12 @@ def test_half_written_record_is_rerun(serial, tmp_path):
     assert [r["metrics"] for r in again.records] == [r["metrics"] for r in serial.records]
 
 
-def test_reset_and_rerun_is_bit_identical_to_a_fresh_load():
+def test_reset_and_rerun_is_bit_identical_to_a_fresh_load(project_models):
     rec = list(METRIC_SIGNALS)
     a = {"sensor.sigma_r": 1e-5, "sensor.seed": 3.0}
     b = {"sensor.sigma_r": 2e-5, "sensor.seed": 9.0, "controller.p": 0.8}
-    fresh = simulate(SYSTEM, stop_time=STOP, record=rec, parameters=a)
-    with LoadedSystem(SYSTEM, record=rec) as ls:
+    fresh = simulate(project_models / SYSTEM, stop_time=STOP, record=rec, parameters=a)
+    with LoadedSystem(project_models / SYSTEM, record=rec) as ls:
         other = ls.run(b, STOP)
         bad = ls.run({"controller.p": P_BAD}, STOP)  # a failed initialisation in between
         again = ls.run(a, STOP)
@@ -172,8 +176,9 @@ def test_reset_and_rerun_is_bit_identical_to_a_fresh_load():
     assert other.data.tobytes() != fresh.data.tobytes()
 
 
-def test_example_spec_and_run_identity():
-    spec = load_spec(DEFAULT_MODELS_DIR / "sweeps" / "cdr_noise_seeds.toml")
+def test_example_spec_and_run_identity(project_models):
+    spec = load_spec(project_models / "sweeps" / "cdr_noise_seeds.toml")
+    spec = dataclasses.replace(spec, models_dir=project_models)
     runs = plan_runs(spec)
     assert len(runs) == 3 * spec.samples
     seeds = [r.parameters["sensor.seed"] for r in runs]
@@ -186,12 +191,12 @@ def test_example_spec_and_run_identity():
     assert not {r.run_id for r in longer} & {r.run_id for r in runs}
 
 
-def test_derived_parameter_from_json_spec(tmp_path):
+def test_derived_parameter_from_json_spec(tmp_path, project_models):
     doc = {
         "scenario": "cdr_lissajous",
         "grid": {"controller.t_conv": [0.5, 2.0]},
         "derived": {"controller.nu_s": "1 / controller.t_conv"},
-        "models_dir": str(DEFAULT_MODELS_DIR),
+        "models_dir": str(project_models),
     }
     path = tmp_path / "s.json"
     path.write_text(json.dumps(doc))
@@ -200,8 +205,9 @@ def test_derived_parameter_from_json_spec(tmp_path):
     assert list(runs[0].swept) == ["controller.t_conv", "controller.nu_s"]
 
 
-def test_design_spec_derives_nu_s():
-    runs = plan_runs(load_spec(DEFAULT_MODELS_DIR / "sweeps" / "cdr_design.toml"))
+def test_design_spec_derives_nu_s(project_models):
+    spec = load_spec(project_models / "sweeps" / "cdr_design.toml")
+    runs = plan_runs(dataclasses.replace(spec, models_dir=project_models))
     assert len(runs) == 4 * 3
     for r in runs:
         # nu_s * t_c = 1 to within one rounding of the division (Sec. III-D: nu_s >= 1/t_c)
@@ -268,18 +274,18 @@ def test_bad_samples(args, message):
         Sample(*args)
 
 
-def test_unknown_parameter_is_refused_before_running():
+def test_unknown_parameter_is_refused_before_running(project_models):
     from ptczd_cosim.errors import FmuError
 
     with pytest.raises(FmuError, match="no variable 'sigma'"):
-        plan_runs(small_spec(fixed={"sensor.sigma": 1.0}))
+        plan_runs(small_spec(project_models, fixed={"sensor.sigma": 1.0}))
 
 
-def test_cli_writes_summary_and_plot(tmp_path):
+def test_cli_writes_summary_and_plot(tmp_path, project_models):
     from ptczd_cosim.cli import main
 
     spec = tmp_path / "s.json"
-    spec.write_text(json.dumps({**small_spec().to_dict(), "output": "metrics"}))
+    spec.write_text(json.dumps({**small_spec(project_models).to_dict(), "output": "metrics"}))
     out = tmp_path / "out"
     rc = main(
         [

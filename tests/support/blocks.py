@@ -1,6 +1,7 @@
 """Small blocks (CasADi) the master's tests export as FMUs and whose behaviour has a closed form.
 
-Each builder returns a :class:`~ptczd_cosim.blocks.base.Block`; the tests export it with
+Each builder returns a :class:`~ptczd_cosim.blocks.base.Block`; the session fixture ``fmus``
+(``tests/conftest.py``) exports every one of :data:`BUILDERS` with
 :func:`ptczd_cosim.fmu.export_fmu` (the project's own FMU path).
 """
 
@@ -9,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import casadi as ca
-import pytest
 
 from ptczd_cosim.blocks.base import Block, Variable
 
@@ -23,7 +23,6 @@ __all__ = [
     "sum_gain",
     "fragile_integrator",
     "BUILDERS",
-    "fmus",
     "make_ssp",
 ]
 
@@ -236,15 +235,6 @@ BUILDERS = {
     "sum_gain": sum_gain,
     "fragile": fragile_integrator,
 }
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    """Every test block exported once per session with :func:`ptczd_cosim.fmu.export_fmu`."""
-    from ptczd_cosim.fmu import export_fmu
-
-    root = tmp_path_factory.mktemp("master_fmus")
-    return {name: export_fmu(build(), root / f"{name}.fmu") for name, build in BUILDERS.items()}
 
 
 def make_ssp(path: Path, fmus: dict[str, Path], components, connections, **experiment) -> Path:
