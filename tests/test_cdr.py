@@ -13,12 +13,13 @@ from ptczd_cosim.plants.cdr import CdrParams, build_cdr
 #: Central differences with step FD_STEP (m of tendon) on a map whose third derivative is of
 #: order l (1/d)^3 ~ 4e5 m^-2 have truncation ~ FD_STEP^2 * 4e5 / 6 ~ 7e-8 and round-off
 #: ~ eps * 0.4 m / FD_STEP ~ 1e-10, against Jacobian entries of order 10: well below the
-#: relative 1e-6 asked of the Jacobian.
+#: relative 1e-6 of JAC_RTOL.
 FD_STEP = 1e-6
-#: Relative Jacobian agreement (max-abs error over max-abs entry) asked by the specification.
+#: Relative Jacobian agreement (max-abs error over max-abs entry): 1e-6, far above the
+#: central-difference error above and far below what a wrong derivative term gives.
 JAC_RTOL = 1e-6
 #: Closed-form tip agreement: both paths are a handful of trig evaluations and 3x3 products on
-#: positions of 0.4 m, so they agree to a few ulp (1e-16 * 0.4 m); 1e-12 m is the requirement.
+#: positions of 0.4 m, so they agree to a few ulp (1e-16 * 0.4 m); 1e-12 m leaves four decades.
 TIP_ATOL = 1e-12
 
 RNG_SEED = 20260312

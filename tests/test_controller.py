@@ -24,7 +24,8 @@ from ptczd_cosim.errors import ModelError
 SETTLE = 0.01  # probing hold time, s: the linear plant settles at once
 # After 1.05 t_c the continuous-time error is exactly 0; what remains is the sampled-data
 # residual of the reference prediction, O(h^3 |r_d'''|), and the RK4 residual near e = 0,
-# both far below the issue's bound of 1e-8 m.
+# both far below 1e-8 m (10 nm, four decades below the 0.1 mm position noise of the noisy
+# studies, ``scenarios.noise_parameters``).
 E_AFTER = 1e-8
 # epsilon = r_a_dot - J_A phi_dot relative to |r_a_dot|: J_A(0) is exact to rounding
 # (|r| eps / Delta-phi ~ 1e-12) and the estimator must keep it so.

@@ -16,7 +16,8 @@ from ptczd_cosim.plants.ctr import CtrParams, build_ctr, ctr_constraint_messages
 #: L kappa^3 ~ 0.3 m * 21^3 ~ 3e3, so truncation ~ FD_STEP^2 * 3e3 / 6 ~ 5e-10 and round-off
 #: ~ eps * 0.3 m / FD_STEP ~ 1e-10, against Jacobian entries of order 0.1 to 1.
 FD_STEP = 1e-6
-#: Relative Jacobian agreement (max-abs error over max-abs entry) asked by the specification.
+#: Relative Jacobian agreement (max-abs error over max-abs entry): 1e-6, far above the
+#: central-difference error above and far below what a wrong derivative term gives.
 JAC_RTOL = 1e-6
 #: Planar closed form vs the CasADi chain of 3D arcs: a few ulp of 0.3 m positions.
 PLANAR_ATOL = 1e-12

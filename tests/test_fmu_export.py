@@ -47,7 +47,8 @@ from ptczd_cosim.fmu.codegen import ExportOptions, generate_sources
 from ptczd_cosim.fmu.model_description import unit_exponents
 
 #: FMU vs CasADi: the same operations in the same order (compiled without FMA contraction), so
-#: the two differ at most by last-bit rounding of libm calls; 1e-12 relative is the issue's bound.
+#: the two differ at most by last-bit rounding of libm calls (~1e-16 each, a few thousand of
+#: them per step at most); 1e-12 relative leaves that margin and still catches a wrong formula.
 RTOL_FMU = 1e-12
 #: central differences with step 1e-6: truncation ~1e-12 |y'''|, rounding ~1e-16 |y| / 1e-6.
 RTOL_FD = 1e-6

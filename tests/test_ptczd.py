@@ -18,9 +18,10 @@ ACTIVATION_RTOL = 1e-13
 # to a few hundred local errors, so it must follow the exact solution to 1e-8 relative.
 IVP_RTOL = 1e-10
 TRAJECTORY_RTOL = 1e-8
-# Convergence at t_c: |t_reach - t_c| <= 1e-6 t_c (issue requirement); reaching is detected at
-# |xi| <= 1e-40, from where the exact remaining time is 1 - exp(-(1e-80)^0.1) ~ 1e-8 t_c
-# for p = 0.9.
+# Convergence at t_c: eq. (8) with nu set from t_c gives t_s = t_c exactly; |t_reach - t_c| <=
+# 1e-6 t_c is a hundred times the detection error below and far above the integrator's 1e-10.
+# Reaching is detected at |xi| <= 1e-40, from where the exact remaining time is
+# 1 - exp(-(1e-80)^0.1) ~ 1e-8 t_c for p = 0.9.
 REACH_RTOL = 1e-6
 REACHED = 1e-40
 
@@ -99,7 +100,8 @@ def test_activation_symbolic_types():
 
 
 def _grid():
-    """The issue's grid; t_c = 1 s with a few negative starts runs by default, the rest is slow
+    """Every t_c of T_CONV against every xi0 of XI0 (tiny to large, both signs); t_c = 1 s with
+    a few negative starts runs by default, the rest is slow
     (a Radau integration to 1e-40 takes ~3 s; t_c only rescales time)."""
     for t_conv in T_CONV:
         for xi0 in XI0:

@@ -21,7 +21,8 @@ from ptczd_cosim.verify import intervals as iv
 
 #: Precision of the re-checks, bits: twice the certificates' 128.
 RECHECK_PREC = 256
-#: The issue asks for root enclosures of width 1e-10 or better.
+#: Widest root enclosure accepted: 1e-10, each root located to 10 decimals of z (the
+#: certificates aim at 1e-11, ``intervals.DEFAULT_ROOT_TOL``).
 ROOT_WIDTH = Fraction(1, 10**10)
 #: Digits of the mpmath root finder used to locate roots independently.
 MP_DPS = 40

@@ -65,9 +65,10 @@ __all__ = [
 ]
 
 #: Working precision of the ball arithmetic, bits. 128 bits leaves ~1e-38 relative rounding,
-#: far below the 1e-10 root enclosures asked for and the ~1e-20 radius of a decimal p.
+#: far below the 1e-11 root enclosures and the ~1e-20 radius of a decimal p.
 DEFAULT_PREC = 128
-#: Width of a root enclosure (the issue asks for 1e-10 or better).
+#: Width of a root enclosure: every sign change of h is located to 10 decimals of z (widths
+#: <= 1e-10, with a decade of margin), finer than any z the paper's argument depends on.
 DEFAULT_ROOT_TOL = Fraction(1, 10**11)
 #: Deepest bisection of a z interval before giving up (2^-60 of z_max is far below root_tol).
 MAX_DEPTH = 60
