@@ -27,9 +27,6 @@ PAPER_DELTA = Fraction(1, 2)
 #: paper plots h over (Fig. 2a) and the example bound delta = 0.5 (Sec. III-E) with margin.
 DEFAULT_Z_MAX = Fraction(3, 2)
 
-#: Robots whose actuator loops are checked: name -> (module, builder function).
-_ROBOTS = {"cdr": ("ptczd_cosim.plants.cdr", "build_cdr"),
-           "ctr": ("ptczd_cosim.plants.ctr", "build_ctr")}
 
 
 def configured_p() -> Fraction:
@@ -84,8 +81,8 @@ def _p_star_ball(best) -> Any:
     return arb(fmpq(m.numerator, m.denominator), fmpq(r.numerator, r.denominator))
 
 
-def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool = True,
-            notes: list[str] | None = None) -> CheckSuite:
+def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *,
+            actuators: bool = True) -> CheckSuite:
     """Run every check for ``p`` (default :func:`configured_p`) and claimed ``delta``.
 
     Parameters
@@ -97,14 +94,15 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
     z_max : float or Fraction
         Right end of the sign sets of h.
     actuators : bool
-        Whether to check the robots' actuator loops (Routh-Hurwitz).
-    notes : list of str, optional
-        Receives one line per robot that could not be built (its checks are then absent).
+        Whether to check the actuator loops (Routh-Hurwitz) of the CDR and the CTR, each
+        with its default parameters.
 
     Returns
     -------
     CheckSuite
     """
+    from ..plants.cdr import build_cdr
+    from ..plants.ctr import build_ctr
     from .intervals import (
         DEFAULT_PREC,
         DEFAULT_ROOT_TOL,
@@ -147,16 +145,8 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
     checks.append(check_paper_delta_any_p(d, best))
     if actuators:
         checks.append(timed("routh_symbolic", symbolic_conditions_check))
-        for robot, (module, builder) in _ROBOTS.items():
-            try:
-                import importlib
-
-                model = getattr(importlib.import_module(module), builder)()
-            except (ImportError, AttributeError) as exc:
-                if notes is not None:
-                    notes.append(f"{robot}: actuator loops not checked ({exc})")
-                continue
-            checks += timed(f"routh_{robot}", check_robot_loops, robot, model.actuators)
+        for robot, build in (("cdr", build_cdr), ("ctr", build_ctr)):
+            checks += timed(f"routh_{robot}", check_robot_loops, robot, build().actuators)
     settings = {"p": str(q), "delta": str(d), "z_max": str(zm),
                 "precision_bits": DEFAULT_PREC,
                 "root_tol": str(DEFAULT_ROOT_TOL), "timings_s": timings}
@@ -166,10 +156,8 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``ptczd-cosim verify``."""
     t0 = time.perf_counter()
-    notes: list[str] = []
     try:
-        suite = run_all(args.p, args.delta, args.z_max, actuators=not args.no_actuators,
-                        notes=notes)
+        suite = run_all(args.p, args.delta, args.z_max, actuators=not args.no_actuators)
     except ValueError as exc:
         print(f"ptczd-cosim verify: {exc}", file=sys.stderr)
         return 2
@@ -180,8 +168,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"ptczd-cosim verify: p = {suite.settings['p']}, delta = {suite.settings['delta']}, "
           f"z in (0, {suite.settings['z_max']}]")
     print(suite.summary())
-    for n in notes:
-        print(f"note: {n}")
     print(f"run time {elapsed:.1f} s")
     if args.json is not None:
         try:
