@@ -5,8 +5,16 @@ import sys
 
 import numpy as np
 import pytest
-from _closed_loop import A_TRUE, B_QUAD, H_STEP, R0, closed_loop, linear_plant, quadratic_plant
-from _closed_loop import col as _col
+from support.closed_loop import (
+    A_TRUE,
+    B_QUAD,
+    H_STEP,
+    R0,
+    closed_loop,
+    linear_plant,
+    quadratic_plant,
+)
+from support.closed_loop import col as _col
 
 from ptczd_cosim.controllers import ControllerParams, build_controller, probing_duration
 from ptczd_cosim.controllers.ptczd import STATUS_MESSAGES
@@ -15,7 +23,8 @@ from ptczd_cosim.errors import ModelError
 SETTLE = 0.01  # probing hold time, s: the linear plant settles at once
 # After 1.05 t_c the continuous-time error is exactly 0; what remains is the sampled-data
 # residual of the reference prediction, O(h^3 |r_d'''|), and the RK4 residual near e = 0,
-# both far below the issue's bound of 1e-8 m.
+# both far below 1e-8 m (10 nm, four decades below the 0.1 mm position noise of the noisy
+# studies, ``scenarios.noise_parameters``).
 E_AFTER = 1e-8
 # epsilon = r_a_dot - J_A phi_dot relative to |r_a_dot|: J_A(0) is exact to rounding
 # (|r| eps / Delta-phi ~ 1e-12) and the estimator must keep it so.
@@ -28,7 +37,7 @@ _quadratic_plant = quadratic_plant
 
 
 def _closed_loop(params: ControllerParams, task: str, t_end: float, plant=_linear_plant):
-    """The PTCZD block in the shared closed-loop harness (tests/_closed_loop.py)."""
+    """The PTCZD block in the shared closed-loop harness (tests/support/closed_loop.py)."""
     t_ctrl = params.t_probe + probing_duration(params.n, params.probe_settle)
     return closed_loop(build_controller(params=params), t_ctrl, task, t_end, plant)
 

@@ -82,7 +82,7 @@ def design_gains(
 
     ``sigma_r`` matters for the AKF beyond noise: with a Jacobian that changes along the motion
     a larger ``r_meas`` makes the filter average over a longer stretch of the path, so its
-    estimate lags. On the quadratic test plant of ``tests/_closed_loop.py`` (tracking, 8 s)
+    estimate lags. On the quadratic test plant of ``tests/support/closed_loop.py`` (tracking, 8 s)
     the AKF's tracking RMSE after 1.05 t_c was 1.5e-4 m with ``r_meas = 2e-8`` m^2 (0.1 mm),
     9.8e-5 m with 2e-12 and 2.5e-6 m with 2e-16; a noise-free study should therefore pass the
     ``sigma_r`` it assumes, and say which.

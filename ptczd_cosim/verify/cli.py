@@ -23,22 +23,18 @@ __all__ = ["register", "run", "run_all", "configured_p", "PAPER_P", "PAPER_DELTA
 PAPER_P = Fraction(9, 10)
 #: The paper's example bound on the initial error, "e.g., delta = 0.5" (Sec. III-E).
 PAPER_DELTA = Fraction(1, 2)
-#: Default right end of the z range of the sign sets (the Measured-by item asks for (0, 1.5]).
+#: Default right end of the z range of the sign sets: (0, 1.5] contains the z range (0, 1) the
+#: paper plots h over (Fig. 2a) and the example bound delta = 0.5 (Sec. III-E) with margin.
 DEFAULT_Z_MAX = Fraction(3, 2)
 
-#: Robots whose actuator loops are checked: name -> (module, builder function).
-_ROBOTS = {"cdr": ("ptczd_cosim.plants.cdr", "build_cdr"),
-           "ctr": ("ptczd_cosim.plants.ctr", "build_ctr")}
 
 
 def configured_p() -> Fraction:
     """The controller's configured p (``ControllerParams.p``), else the paper's 0.9."""
     import dataclasses
 
-    try:
-        from ..controllers.ptczd import ControllerParams
-    except ImportError:
-        return PAPER_P
+    from ..controllers.ptczd import ControllerParams
+
     for f in dataclasses.fields(ControllerParams):
         if f.name == "p" and f.default is not dataclasses.MISSING:
             return Fraction(repr(f.default))
@@ -85,8 +81,8 @@ def _p_star_ball(best) -> Any:
     return arb(fmpq(m.numerator, m.denominator), fmpq(r.numerator, r.denominator))
 
 
-def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool = True,
-            notes: list[str] | None = None) -> CheckSuite:
+def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *,
+            actuators: bool = True) -> CheckSuite:
     """Run every check for ``p`` (default :func:`configured_p`) and claimed ``delta``.
 
     Parameters
@@ -98,17 +94,29 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
     z_max : float or Fraction
         Right end of the sign sets of h.
     actuators : bool
-        Whether to check the robots' actuator loops (Routh-Hurwitz).
-    notes : list of str, optional
-        Receives one line per robot that could not be built (its checks are then absent).
+        Whether to check the actuator loops (Routh-Hurwitz) of the CDR and the CTR, each
+        with its default parameters.
 
     Returns
     -------
     CheckSuite
     """
-    from . import intervals, routh, symbolic
+    from ..plants.cdr import build_cdr
+    from ..plants.ctr import build_ctr
+    from .intervals import (
+        DEFAULT_PREC,
+        DEFAULT_ROOT_TOL,
+        check_largest_delta,
+        check_monotone_claim,
+        check_paper_delta_any_p,
+        check_sign_set,
+        check_zH_positive_balls,
+        precision,
+    )
+    from .routh import check_robot_loops, symbolic_conditions_check
+    from .symbolic import exact_p, symbolic_checks
 
-    q = intervals.exact_p(configured_p() if p is None else p)
+    q = exact_p(configured_p() if p is None else p)
     d = Fraction(repr(delta)) if isinstance(delta, float) else Fraction(delta)
     zm = Fraction(repr(z_max)) if isinstance(z_max, float) else Fraction(z_max)
     if not d > 0:
@@ -124,42 +132,32 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
         return out
 
     checks: list[Check] = []
-    checks += timed("symbolic", symbolic.symbolic_checks, q)
-    checks.append(timed("zH_balls", intervals.check_zH_positive_balls))
-    checks.append(timed("sign_set_p", intervals.check_sign_set, q, zm)[0])
-    checks.append(timed("monotone_claim", intervals.check_monotone_claim, q, d))
-    best_check, best = timed("largest_delta", intervals.check_largest_delta)
+    checks += timed("symbolic", symbolic_checks, q)
+    checks.append(timed("zH_balls", check_zH_positive_balls))
+    checks.append(timed("sign_set_p", check_sign_set, q, zm)[0])
+    checks.append(timed("monotone_claim", check_monotone_claim, q, d))
+    best_check, best = timed("largest_delta", check_largest_delta)
     checks.append(best_check)
-    with intervals.precision(intervals.DEFAULT_PREC):
+    with precision(DEFAULT_PREC):
         pstar = _p_star_ball(best)
-        checks.append(timed("sign_set_pstar", intervals.check_sign_set, pstar, zm,
+        checks.append(timed("sign_set_pstar", check_sign_set, pstar, zm,
                             label="p*")[0])
-    checks.append(intervals.check_paper_delta_any_p(d, best))
+    checks.append(check_paper_delta_any_p(d, best))
     if actuators:
-        checks.append(timed("routh_symbolic", routh.symbolic_conditions_check))
-        for robot, (module, builder) in _ROBOTS.items():
-            try:
-                import importlib
-
-                model = getattr(importlib.import_module(module), builder)()
-            except (ImportError, AttributeError) as exc:
-                if notes is not None:
-                    notes.append(f"{robot}: actuator loops not checked ({exc})")
-                continue
-            checks += timed(f"routh_{robot}", routh.check_robot_loops, robot, model.actuators)
+        checks.append(timed("routh_symbolic", symbolic_conditions_check))
+        for robot, build in (("cdr", build_cdr), ("ctr", build_ctr)):
+            checks += timed(f"routh_{robot}", check_robot_loops, robot, build().actuators)
     settings = {"p": str(q), "delta": str(d), "z_max": str(zm),
-                "precision_bits": intervals.DEFAULT_PREC,
-                "root_tol": str(intervals.DEFAULT_ROOT_TOL), "timings_s": timings}
+                "precision_bits": DEFAULT_PREC,
+                "root_tol": str(DEFAULT_ROOT_TOL), "timings_s": timings}
     return CheckSuite(tuple(checks), settings)
 
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``ptczd-cosim verify``."""
     t0 = time.perf_counter()
-    notes: list[str] = []
     try:
-        suite = run_all(args.p, args.delta, args.z_max, actuators=not args.no_actuators,
-                        notes=notes)
+        suite = run_all(args.p, args.delta, args.z_max, actuators=not args.no_actuators)
     except ValueError as exc:
         print(f"ptczd-cosim verify: {exc}", file=sys.stderr)
         return 2
@@ -170,8 +168,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"ptczd-cosim verify: p = {suite.settings['p']}, delta = {suite.settings['delta']}, "
           f"z in (0, {suite.settings['z_max']}]")
     print(suite.summary())
-    for n in notes:
-        print(f"note: {n}")
     print(f"run time {elapsed:.1f} s")
     if args.json is not None:
         try:
