@@ -18,8 +18,8 @@ more tendons per segment the map ``k -> q`` has more equations than unknowns; th
 the least-squares curvature, i.e. ``sum_{i<=j} l_i k_i = A_j^+ q_j / d_j`` with
 ``A_j = [cos sigma, sin sigma]`` of the segment's tendons, so the common-mode part of a
 segment's tendon displacements (which an inextensible backbone cannot follow) has no effect.
-The tip frame is the product of the arcs of :mod:`~ptczd_cosim.plants._arcs`, smooth at the
-straight configuration.
+The tip frame is the product of the arcs of :func:`~ptczd_cosim.plants.arcs.arc_chain`, smooth
+at the straight configuration.
 
 Default parameters: the two-segment benchmark robot of Rao, Peyron, Lilge and Burgner-Kahrs,
 "How to model tendon-driven continuum robots and benchmark modelling performance", Frontiers in
@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ._arcs import arc_transform
 from ._types import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .actuators import (
     DEFAULT_LOOP_SPEC,
@@ -46,6 +45,7 @@ from .actuators import (
     Transmission,
     make_actuator,
 )
+from .arcs import arc_chain
 from .plant_block import DEFAULT_SUBSTEPS, assemble_plant_block
 
 __all__ = ["CdrParams", "TENDON_SPOOL", "build_cdr", "cdr_kinematics", "segment_curvatures"]
@@ -169,18 +169,9 @@ def segment_curvatures(params: CdrParams, phi) -> list:
 def cdr_kinematics(params: CdrParams, phi, n_points: int | None = None):
     """Tip position (3x1, m), or with ``n_points`` the backbone points (3 x K), for ``phi``."""
     curvatures = segment_curvatures(params, phi)
-    p = ca.DM.zeros(3)
-    rot = ca.DM.eye(3)
-    points = [p]
-    for k_j, l_j in zip(curvatures, params.segment_lengths, strict=True):
-        if n_points is not None:
-            for i in range(1, n_points + 1):
-                dp, _ = arc_transform(k_j[0], k_j[1], l_j * i / n_points)
-                points.append(p + ca.mtimes(rot, dp))
-        dp, drot = arc_transform(k_j[0], k_j[1], l_j)
-        p = p + ca.mtimes(rot, dp)
-        rot = ca.mtimes(rot, drot)
-    return p if n_points is None else ca.horzcat(*points)
+    arcs = ((k_j[0], k_j[1], l_j)
+            for k_j, l_j in zip(curvatures, params.segment_lengths, strict=True))
+    return arc_chain(arcs, n_points)
 
 
 def build_cdr(params: CdrParams | None = None) -> PlantModel:

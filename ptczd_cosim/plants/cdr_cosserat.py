@@ -100,8 +100,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError
-from ._arcs import skew
 from ._types import as_tuple, check_finite, check_positive
+from .arcs import skew
 
 __all__ = [
     "CdrCosseratParams",

@@ -25,8 +25,8 @@ of the frame being ``(-u_y, u_x, 0)``).
 
 ``u`` is constant between consecutive transition points (the tube ends and the starts of the
 precurved parts), so the backbone is a chain of circular arcs
-(:mod:`~ptczd_cosim.plants._arcs`). The transition points are ordered with a min/max sorting
-network and each section's tube set is read at its midpoint, so the model is one CasADi
+(:func:`~ptczd_cosim.plants.arcs.arc_chain`). The transition points are ordered with a min/max
+sorting network and each section's tube set is read at its midpoint, so the model is one CasADi
 expression, differentiable almost everywhere (it has kinks where two transitions cross,
 as the physics does) and code-generatable.
 
@@ -51,7 +51,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ._arcs import arc_transform
 from ._types import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .actuators import (
     DEFAULT_LOOP_SPEC,
@@ -61,6 +60,7 @@ from .actuators import (
     Transmission,
     make_actuator,
 )
+from .arcs import arc_chain
 from .plant_block import DEFAULT_SUBSTEPS, assemble_plant_block
 
 __all__ = [
@@ -215,18 +215,8 @@ def _sections(params: CtrParams, phi):
 
 def ctr_kinematics(params: CtrParams, phi, n_points: int | None = None):
     """Tip position (3x1, m), or with ``n_points`` per section the backbone (3 x K), for ``phi``."""
-    p = ca.DM.zeros(3)
-    rot = ca.DM.eye(3)
-    points = [p]
-    for length, u_x, u_y in _sections(params, phi):
-        if n_points is not None:
-            for i in range(1, n_points + 1):
-                dp, _ = arc_transform(u_x, u_y, length * i / n_points)
-                points.append(p + ca.mtimes(rot, dp))
-        dp, drot = arc_transform(u_x, u_y, length)
-        p = p + ca.mtimes(rot, dp)
-        rot = ca.mtimes(rot, drot)
-    return p if n_points is None else ca.horzcat(*points)
+    arcs = ((u_x, u_y, length) for length, u_x, u_y in _sections(params, phi))
+    return arc_chain(arcs, n_points)
 
 
 def ctr_constraint_messages(n: int) -> tuple[str, ...]:

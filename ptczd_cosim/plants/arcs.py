@@ -1,4 +1,5 @@
-"""Constant-curvature arcs, smooth at zero curvature (shared by the PCC and the CTR models).
+"""Chains of constant-curvature arcs, smooth at zero curvature: the kinematics of the PCC CDR and
+the CTR.
 
 An arc of length ``l`` (m) with curvature vector ``k = (k_x, k_y)`` (1/m) in the local frame of
 its base bends in the plane spanned by the local z axis (the tangent) and ``(k_x, k_y, 0)``.
@@ -24,10 +25,11 @@ tendons or tubes measured in it are the same at both ends of the arc.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import casadi as ca
 
-__all__ = ["SERIES_SWITCH", "arc_functions", "arc_transform", "skew"]
+__all__ = ["SERIES_SWITCH", "SERIES_TERMS", "arc_functions", "arc_transform", "arc_chain", "skew"]
 
 #: theta^2 below which f1 and f2 use their Taylor series (theta < 0.5 rad). With
 #: :data:`SERIES_TERMS` terms the truncation error there is below 0.25**9 / 19! ~ 3e-23, and the
@@ -86,3 +88,36 @@ def arc_transform(k_x, k_y, length):
     wx = skew(w)
     rot = ca.DM.eye(3) + f1 * wx + f2 * ca.mtimes(wx, wx)
     return p, rot
+
+
+def arc_chain(arcs: Iterable, n_points: int | None = None):
+    """Tip position of a chain of arcs, or points along it, in the frame of its base.
+
+    Parameters
+    ----------
+    arcs : iterable of (k_x, k_y, length)
+        The arcs from base to tip: curvature vector (1/m) in the twist-free frame at the base of
+        each arc, and arc length (m), as CasADi expressions or floats.
+    n_points : int or None
+        None: return the tip position (3x1, m). Else: the base point and ``n_points`` equally
+        spaced points on every arc (3 x (1 + n_points * n_arcs), m), for drawing.
+
+    Notes
+    -----
+    Arc ``j`` has base frame ``(p_j, R_j)`` with ``p_{j+1} = p_j + R_j p(k_j, l_j)`` and
+    ``R_{j+1} = R_j R(k_j, l_j)`` (:func:`arc_transform`); ``p_0 = 0``, ``R_0 = I``. This is the
+    forward kinematics ``r_a = F(phi)`` (eq. 10 of Tan, Yu and Huang) of every piecewise
+    constant-curvature robot once its actuation is mapped to arcs.
+    """
+    p = ca.DM.zeros(3)
+    rot = ca.DM.eye(3)
+    points = [p]
+    for k_x, k_y, length in arcs:
+        if n_points is not None:
+            for i in range(1, n_points + 1):
+                dp, _ = arc_transform(k_x, k_y, length * i / n_points)
+                points.append(p + ca.mtimes(rot, dp))
+        dp, drot = arc_transform(k_x, k_y, length)
+        p = p + ca.mtimes(rot, dp)
+        rot = ca.mtimes(rot, drot)
+    return p if n_points is None else ca.horzcat(*points)
