@@ -26,6 +26,7 @@ import numpy as np
 
 from ptczd_cosim.plants import cdr_cosserat as cc
 from ptczd_cosim.plants.cdr import CdrParams, build_cdr
+from ptczd_cosim.plants.routing import TendonRouting
 
 TENSIONS = ([2, 0, 0, 0, 1, 0], [4, 0, 0, 0, 2, 0])
 TIP_FORCES = {"no load": (0, 0, 0), "0.1 N along -z": (0, 0, -0.1), "0.1 N along +x": (0.1, 0, 0)}
@@ -53,12 +54,12 @@ def pcc_agreement(steps: int) -> tuple[float, float]:
     for tau in TENSIONS:
         tau = np.asarray(tau, dtype=float)
         r, _, w0, _ = model.tension_solution(tau, loads)
-        ell = prm.straight_tendon_lengths() + np.asarray(model.shoot(w0, tau, loads)[3],
-                                                         dtype=float).ravel()
+        straight = prm.robot.routing.straight_tendon_lengths()
+        ell = straight + np.asarray(model.shoot(w0, tau, loads)[3], dtype=float).ravel()
         s1, s2 = ell[:3].mean(), ell[3:].mean() - ell[:3].mean()
-        pcc = build_cdr(CdrParams(segment_lengths=(s1, s2)))
+        pcc = build_cdr(CdrParams(routing=TendonRouting(segment_lengths=(s1, s2))))
         r_exact = np.asarray(pcc.kinematics(np.r_[[s1] * 3, [s1 + s2] * 3] - ell)).ravel()
-        r_nom = np.asarray(nominal.kinematics(prm.straight_tendon_lengths() - ell)).ravel()
+        r_nom = np.asarray(nominal.kinematics(straight - ell)).ravel()
         worst_exact = max(worst_exact, float(np.max(np.abs(r - r_exact))))
         worst_nominal = max(worst_nominal, float(np.max(np.abs(r - r_nom))))
     return worst_exact, worst_nominal

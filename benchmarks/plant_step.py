@@ -31,7 +31,7 @@ def best_time(fun, repeat: int) -> float:
 
 
 def cdr_sample(rng, model) -> np.ndarray:
-    d = np.repeat(model.params.pitch_radii, 3)
+    d = np.repeat(model.params.routing.pitch_radii, 3)
     return rng.uniform(-1.2, 1.2, 6) * d
 
 

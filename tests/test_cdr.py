@@ -9,6 +9,7 @@ import pytest
 from plant_checks import fd_jacobian, rel_jac_error
 
 from ptczd_cosim.plants.cdr import CdrParams, build_cdr
+from ptczd_cosim.plants.routing import TendonRouting
 
 #: Central differences with step FD_STEP (m of tendon) on a map whose third derivative is of
 #: order l (1/d)^3 ~ 4e5 m^-2 have truncation ~ FD_STEP^2 * 4e5 / 6 ~ 7e-8 and round-off
@@ -32,8 +33,8 @@ def cdr():
 def random_tendons(rng, params: CdrParams, scale: float) -> np.ndarray:
     """Tendon displacements bending each segment up to ``scale`` rad."""
     out = []
-    for j, angles in enumerate(params.tendon_angles):
-        out.extend(rng.uniform(-1, 1, len(angles)) * params.pitch_radii[j] * scale)
+    for j, angles in enumerate(params.routing.tendon_angles):
+        out.extend(rng.uniform(-1, 1, len(angles)) * params.routing.pitch_radii[j] * scale)
     return np.array(out)
 
 
@@ -66,11 +67,12 @@ def pcc_tip_closed_form(params: CdrParams, q: np.ndarray) -> np.ndarray:
     n_seg = params.n_segments
     # unknowns: (k_x, k_y) of every segment; one equation per tendon
     rows, rhs, offset = [], [], 0
-    for j, angles in enumerate(params.tendon_angles):
+    for j, angles in enumerate(params.routing.tendon_angles):
         for a in angles:
             row = np.zeros(2 * n_seg)
             for i in range(j + 1):
-                row[2 * i:2 * i + 2] = (params.pitch_radii[j] * params.segment_lengths[i]
+                row[2 * i:2 * i + 2] = (params.routing.pitch_radii[j]
+                                        * params.routing.segment_lengths[i]
                                         * np.array([math.cos(a), math.sin(a)]))
             rows.append(row)
             rhs.append(q[offset])
@@ -80,7 +82,7 @@ def pcc_tip_closed_form(params: CdrParams, q: np.ndarray) -> np.ndarray:
     a_all, b_all = np.array(rows), np.array(rhs)
     k = np.zeros(2 * n_seg)
     offset = 0
-    for j, angles in enumerate(params.tendon_angles):
+    for j, angles in enumerate(params.routing.tendon_angles):
         m = len(angles)
         a_blk = a_all[offset:offset + m]
         b_blk = b_all[offset:offset + m] - a_blk[:, :2 * j] @ k[:2 * j]
@@ -90,16 +92,16 @@ def pcc_tip_closed_form(params: CdrParams, q: np.ndarray) -> np.ndarray:
     for j in range(n_seg):
         kx, ky = k[2 * j], k[2 * j + 1]
         t = t @ arc_homogeneous(math.hypot(kx, ky), math.atan2(ky, kx),
-                                params.segment_lengths[j])
+                                params.routing.segment_lengths[j])
     return t[:3, 3]
 
 
 # ----------------------------------------------------------------- tests
 def test_default_geometry_is_rao_benchmark(cdr):
     p = cdr.params
-    assert p.segment_lengths == (0.2, 0.2)
-    assert p.pitch_radii == (0.01, 0.01)
-    for angles in p.tendon_angles:
+    assert p.routing.segment_lengths == (0.2, 0.2)
+    assert p.routing.pitch_radii == (0.01, 0.01)
+    for angles in p.routing.tendon_angles:
         assert np.allclose(np.degrees(angles), [90, -30, 210])
     assert cdr.block.name == "cdr_plant"
     assert cdr.n_actuators == 6
@@ -121,8 +123,9 @@ def test_tip_matches_closed_form_arcs(cdr, scale):
 def test_three_segments_with_four_tendons_match_closed_form():
     angles4 = tuple(math.radians(a) for a in (0, 90, 180, 270))
     angles3 = tuple(math.radians(a) for a in (30, 150, 270))
-    params = CdrParams(segment_lengths=(0.1, 0.15, 0.12), pitch_radii=(0.012, 0.01, 0.008),
-                       tendon_angles=(angles4, angles3, angles4))
+    params = CdrParams(routing=TendonRouting(segment_lengths=(0.1, 0.15, 0.12),
+                                             pitch_radii=(0.012, 0.01, 0.008),
+                                             tendon_angles=(angles4, angles3, angles4)))
     model = build_cdr(params)
     rng = np.random.default_rng(RNG_SEED + 1)
     for _ in range(10):
@@ -149,9 +152,9 @@ def test_jacobian_at_straight_configuration(cdr):
     # small-deflection closed form at the straight configuration: tendon j of segment 1 sets
     # k_1 = A^+ e_j / (d l1); the distal tendons, held, keep l1 k_1 + l2 k_2 = 0, so the tip
     # moves laterally by l1^2 / 2 k_1 + l1 l2 k_1 + l2^2 / 2 k_2 = (l1^2 + l1 l2) / 2 k_1
-    l1, l2 = cdr.params.segment_lengths
-    d = cdr.params.pitch_radii[0]
-    a_mat = np.array([[math.cos(a), math.sin(a)] for a in cdr.params.tendon_angles[0]])
+    l1, l2 = cdr.params.routing.segment_lengths
+    d = cdr.params.routing.pitch_radii[0]
+    a_mat = np.array([[math.cos(a), math.sin(a)] for a in cdr.params.routing.tendon_angles[0]])
     expect = (l1**2 + l1 * l2) / 2 * np.linalg.pinv(a_mat) / (d * l1)
     assert np.allclose(j_ad[:2, :3], expect, rtol=1e-12, atol=1e-12)
     assert np.allclose(j_ad[2], 0.0, atol=1e-12)
@@ -198,17 +201,37 @@ def test_backbone_ends_at_tip(cdr):
 
 
 @pytest.mark.parametrize(
-    "kwargs, match",
+    "cls, kwargs, match",
     [
-        ({"segment_lengths": (0.2, -0.1)}, "segment_lengths"),
-        ({"pitch_radii": (0.01, 0.0)}, "pitch_radii"),
-        ({"pitch_radii": (0.01,)}, "pitch_radii"),
-        ({"tendon_angles": ((0.0, math.pi), (0.0, 1.0, 2.0))}, "cannot bend"),
-        ({"tendon_angles": ((0.0, float("nan"), 2.0), (0.0, 1.0, 2.0))}, "tendon_angles"),
-        ({"max_bend_angle": 4.0}, "max_bend_angle"),
-        ({"phi_home": (0.0,) * 5}, "phi_home"),
+        (TendonRouting, {"segment_lengths": (0.2, -0.1)}, "segment_lengths"),
+        (TendonRouting, {"segment_lengths": ()}, "segment_lengths"),
+        (TendonRouting, {"pitch_radii": (0.01, 0.0)}, "pitch_radii"),
+        (TendonRouting, {"pitch_radii": (0.01,)}, "pitch_radii"),
+        (TendonRouting, {"tendon_angles": ((0.0, math.pi), (0.0, 1.0, 2.0))}, "cannot bend"),
+        (TendonRouting, {"tendon_angles": ((0.0, float("nan"), 2.0), (0.0, 1.0, 2.0))},
+         "tendon_angles"),
+        (TendonRouting, {"tendon_angles": ((0.0, 1.0, 2.0),)}, "tendon_angles"),
+        (CdrParams, {"max_bend_angle": 4.0}, "max_bend_angle"),
+        (CdrParams, {"phi_home": (0.0,) * 5}, "phi_home"),
+        (CdrParams, {"routing": (0.2, 0.2)}, "TendonRouting"),
     ],
 )
-def test_bad_parameters_raise(kwargs, match):
+def test_bad_parameters_raise(cls, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        CdrParams(**kwargs)
+        cls(**kwargs)
+
+
+def test_routing_offsets_segments_and_masks():
+    routing = TendonRouting(segment_lengths=(0.1, 0.3), pitch_radii=(0.01, 0.02),
+                            tendon_angles=((0.0, math.pi / 2), (0.0, math.pi / 2, math.pi)))
+    assert routing.tendon_segments == (1, 1, 2, 2, 2)
+    assert routing.length == pytest.approx(0.4, abs=1e-15)
+    r = routing.offsets()
+    # distal tendons at the second segment's radius, all in the plane of the cross-section
+    assert np.allclose(r[:, 2], [0.02, 0, 0], atol=1e-15)
+    assert np.allclose(r[:, 1], [0, 0.01, 0], atol=1e-15)
+    assert np.all(r[2] == 0)
+    assert np.array_equal(routing.active(0), [1, 1, 1, 1, 1])
+    assert np.array_equal(routing.active(1), [0, 0, 1, 1, 1])
+    assert np.allclose(routing.straight_tendon_lengths(), [0.1, 0.1, 0.4, 0.4, 0.4],
+                       atol=1e-15)

@@ -11,6 +11,7 @@ import pytest
 from ptczd_cosim.errors import ModelError
 from ptczd_cosim.plants import cdr_cosserat as cc
 from ptczd_cosim.plants.cdr import CdrParams, build_cdr
+from ptczd_cosim.plants.routing import TendonRouting
 
 PRM = cc.CdrCosseratParams()
 NO_LOAD = np.zeros(len(cc.LOAD_NAMES))
@@ -44,7 +45,8 @@ def _tendon_lengths(tau, loads=NO_LOAD, prm=PRM):
     model = cc.build_cosserat(prm)
     r, _, w0, res = model.tension_solution(tau, loads)
     out = model.shoot(w0, tau, loads)
-    return r, prm.straight_tendon_lengths() + np.asarray(out[3], dtype=float).ravel(), res
+    straight = prm.robot.routing.straight_tendon_lengths()
+    return r, straight + np.asarray(out[3], dtype=float).ravel(), res
 
 
 @pytest.mark.parametrize(
@@ -61,7 +63,7 @@ def test_no_load_tip_equals_pcc_with_the_same_tendon_lengths(tau, steps):
     # inextensible PCC model needs; the rest are the tendon displacements it takes.
     seg1 = ell[:3].mean()
     seg2 = ell[3:].mean() - seg1
-    pcc = build_cdr(CdrParams(segment_lengths=(seg1, seg2)))
+    pcc = build_cdr(CdrParams(routing=TendonRouting(segment_lengths=(seg1, seg2))))
     straight = np.array([seg1] * 3 + [seg1 + seg2] * 3)
     r_pcc = np.asarray(pcc.kinematics(straight - ell), dtype=float).ravel()
     assert np.max(np.abs(r - r_pcc)) < PCC_TOL[steps]
@@ -204,8 +206,8 @@ def test_non_convergence_raises_with_the_residual():
 def test_bad_parameters_raise():
     with pytest.raises(ValueError, match="poisson_ratio"):
         cc.CdrCosseratParams(poisson_ratio=0.7)
-    with pytest.raises(ValueError, match="tendon_segments"):
-        cc.CdrCosseratParams(tendon_segments=(1, 1, 1, 2, 2, 3))
+    with pytest.raises(ValueError, match="CdrParams"):
+        cc.CdrCosseratParams(robot=TendonRouting())
     with pytest.raises(ValueError, match="s_push"):
         cc.build_cosserat(PRM).tension_solution(np.zeros(6), [0] * 6 + [0.5] + [0] * 3)
 
@@ -361,9 +363,28 @@ def test_fmu_runs_in_fmpy_like_the_block_and_a_push_moves_the_tip(cosserat_fmu, 
     assert np.all(got[:, block.output_names.index("residual")] < cc.RESIDUAL_TOL)
 
 
-def test_actuation_of_another_robot_raises():
-    with pytest.raises(ValueError, match="different robots"):
-        cc.build_cdr_cosserat(actuation=CdrParams(segment_lengths=(0.2, 0.3)))
+def test_block_has_the_pcc_plant_ports_and_actuators_of_the_same_robot(plant):
+    """Both CDR plants are built from one CdrParams: the Cosserat block starts with every port
+    of the PCC block (same names, units, starts) and drives the same actuators."""
+    pcc = build_cdr(PRM.robot)
+    n_in, n_par, n_out = (len(pcc.block.inputs), len(pcc.block.parameters),
+                          len(pcc.block.outputs))
+    assert plant.block.inputs[:n_in] == pcc.block.inputs
+    assert plant.block.parameters[:n_par] == pcc.block.parameters
+    assert plant.block.outputs[:n_out] == pcc.block.outputs
+    assert plant.actuators == pcc.actuators
+    assert plant.phi_home == pcc.phi_home
+    assert [v.name for v in plant.block.outputs[n_out:]] == [
+        *(f"tau[{i + 1}]" for i in range(PRM.n_tendons)), "residual"]
+
+
+def test_routing_changes_both_models_alike():
+    """A longer second segment: the rod and its actuator ranges follow the one routing."""
+    routing = TendonRouting(segment_lengths=(0.2, 0.3))
+    prm = cc.CdrCosseratParams(robot=CdrParams(routing=routing))
+    assert prm.length == pytest.approx(0.5, abs=1e-15)
+    r = cc.tip_position(np.zeros(6), params=prm)
+    assert np.allclose(r, [0, 0, 0.5], atol=1e-12)
 
 
 @pytest.mark.slow

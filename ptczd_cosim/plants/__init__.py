@@ -15,6 +15,7 @@ __all__ = [
     "build_ctr",
     "CdrParams",
     "CtrParams",
+    "TendonRouting",
     "Actuator",
     "MotorParams",
     "Transmission",
@@ -24,6 +25,7 @@ __all__ = [
     "make_actuator",
     "loop_performance",
     "assemble_plant_block",
+    "SolvedKinematics",
     "build_cdr_cosserat",
     "CdrCosseratParams",
 ]
@@ -34,6 +36,7 @@ _LAZY = {
     "CdrParams": "ptczd_cosim.plants.cdr",
     "build_ctr": "ptczd_cosim.plants.ctr",
     "CtrParams": "ptczd_cosim.plants.ctr",
+    "TendonRouting": "ptczd_cosim.plants.routing",
     "Actuator": "ptczd_cosim.plants.actuators",
     "MotorParams": "ptczd_cosim.plants.actuators",
     "Transmission": "ptczd_cosim.plants.actuators",
@@ -43,6 +46,7 @@ _LAZY = {
     "make_actuator": "ptczd_cosim.plants.actuators",
     "loop_performance": "ptczd_cosim.plants.actuators",
     "assemble_plant_block": "ptczd_cosim.plants.plant_block",
+    "SolvedKinematics": "ptczd_cosim.plants.plant_block",
     "build_cdr_cosserat": "ptczd_cosim.plants.cdr_cosserat",
     "CdrCosseratParams": "ptczd_cosim.plants.cdr_cosserat",
 }

@@ -21,16 +21,13 @@ segment's tendon displacements (which an inextensible backbone cannot follow) ha
 The tip frame is the product of the arcs of :func:`~ptczd_cosim.plants.arcs.arc_chain`, smooth
 at the straight configuration.
 
-Default parameters: the two-segment benchmark robot of Rao, Peyron, Lilge and Burgner-Kahrs,
-"How to model tendon-driven continuum robots and benchmark modelling performance", Frontiers in
-Robotics and AI 7:630245, 2021 (their published code's parameter file): two 0.2 m segments,
-routing radius 10 mm, each segment's three tendons at 90, -30 and 210 deg.
+Default parameters: the two-segment benchmark robot of Rao et al. 2021 (see
+:class:`~ptczd_cosim.plants.routing.TendonRouting`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -47,8 +44,16 @@ from .actuators import (
 )
 from .arcs import arc_chain
 from .plant_block import DEFAULT_SUBSTEPS, assemble_plant_block
+from .routing import TendonRouting, routing_matrix
 
-__all__ = ["CdrParams", "TENDON_SPOOL", "build_cdr", "cdr_kinematics", "segment_curvatures"]
+__all__ = [
+    "CdrParams",
+    "TENDON_SPOOL",
+    "build_cdr",
+    "cdr_kinematics",
+    "segment_curvatures",
+    "tendon_actuators",
+]
 
 #: Tendon spool: 29:1 planetary gearhead and a 5 mm spool, so the motor's 10 mNm limit pulls
 #: a tendon with up to 58 N (the benchmark robot uses tensions of a few N, Rao et al. 2021) and
@@ -56,22 +61,17 @@ __all__ = ["CdrParams", "TENDON_SPOOL", "build_cdr", "cdr_kinematics", "segment_
 #: Tendon and spool inertia are negligible next to the rotor's.
 TENDON_SPOOL = Transmission(kind="spool", gear_ratio=29.0, spool_radius=5e-3)
 
-_RAO_ANGLES = tuple(math.radians(a) for a in (90.0, -30.0, 210.0))
-
-
 @dataclass(frozen=True)
 class CdrParams:
-    """Geometry and actuation of a multi-segment tendon-driven robot.
+    """Tendon routing and tendon actuators of a multi-segment tendon-driven robot.
+
+    The same parameter set describes the robot for the PCC model here and for the Cosserat rod
+    of :mod:`~ptczd_cosim.plants.cdr_cosserat`.
 
     Parameters
     ----------
-    segment_lengths : tuple of float
-        Backbone length of each segment, base to tip, m.
-    pitch_radii : tuple of float
-        Routing radius of each segment's tendons, m.
-    tendon_angles : tuple of tuple of float
-        Angles of each segment's tendons in the segment frame, rad (at least two tendons per
-        segment, not all on one line through the backbone).
+    routing : TendonRouting
+        Segments, pitch radii and tendon angles (m, rad).
     max_bend_angle : float
         Largest bending angle per segment (rad) used for the actuator ranges: the tendons of
         segment ``j`` may move by ``d_j * j * max_bend_angle``.
@@ -89,9 +89,7 @@ class CdrParams:
         Position-loop design of every tendon.
     """
 
-    segment_lengths: tuple[float, ...] = (0.2, 0.2)
-    pitch_radii: tuple[float, ...] = (0.01, 0.01)
-    tendon_angles: tuple[tuple[float, ...], ...] = (_RAO_ANGLES, _RAO_ANGLES)
+    routing: TendonRouting = field(default=TendonRouting())
     max_bend_angle: float = math.pi / 2
     phi_home: tuple[float, ...] | None = None
     n_backbone_points: int = 20
@@ -101,28 +99,8 @@ class CdrParams:
     loop_spec: LoopSpec = DEFAULT_LOOP_SPEC
 
     def __post_init__(self) -> None:
-        n_seg = len(self.segment_lengths)
-        if n_seg < 1:
-            raise ValueError("segment_lengths is empty; expected at least one segment")
-        for i, v in enumerate(self.segment_lengths):
-            check_positive(f"segment_lengths[{i}]", v, "m")
-        as_tuple("pitch_radii", self.pitch_radii, n_seg)
-        for i, v in enumerate(self.pitch_radii):
-            check_positive(f"pitch_radii[{i}]", v, "m")
-        if len(self.tendon_angles) != n_seg:
-            raise ValueError(
-                f"tendon_angles has {len(self.tendon_angles)} segments; expected {n_seg}"
-            )
-        for j, angles in enumerate(self.tendon_angles):
-            for k, a in enumerate(angles):
-                check_finite(f"tendon_angles[{j}][{k}]", a, "rad")
-            a_mat = _routing_matrix(angles)
-            if len(angles) < 2 or np.linalg.matrix_rank(a_mat, tol=1e-9) < 2:
-                raise ValueError(
-                    f"tendon_angles[{j}] = {tuple(angles)} rad cannot bend the segment in every "
-                    "direction; expected at least two tendons not on one line through the "
-                    "backbone"
-                )
+        if not isinstance(self.routing, TendonRouting):
+            raise ValueError(f"routing = {self.routing!r}; expected a TendonRouting")
         mba = check_positive("max_bend_angle", self.max_bend_angle, "rad")
         if mba > math.pi:
             raise ValueError(f"max_bend_angle = {mba}; expected 0 < max_bend_angle <= pi rad")
@@ -137,15 +115,11 @@ class CdrParams:
 
     @property
     def n_segments(self) -> int:
-        return len(self.segment_lengths)
+        return self.routing.n_segments
 
     @property
     def n_tendons(self) -> int:
-        return sum(len(a) for a in self.tendon_angles)
-
-
-def _routing_matrix(angles: Sequence[float]) -> np.ndarray:
-    return np.array([[math.cos(a), math.sin(a)] for a in angles], dtype=float)
+        return self.routing.n_tendons
 
 
 def segment_curvatures(params: CdrParams, phi) -> list:
@@ -153,14 +127,15 @@ def segment_curvatures(params: CdrParams, phi) -> list:
 
     ``sum_{i<=j} l_i k_i = A_j^+ q_j / d_j`` (least squares, see the module docstring).
     """
+    routing = params.routing
     out, offset, bent = [], 0, 0
-    for j, angles in enumerate(params.tendon_angles):
+    for j, angles in enumerate(routing.tendon_angles):
         m = len(angles)
         q_j = phi[offset:offset + m]
         offset += m
-        a_pinv = ca.DM(np.linalg.pinv(_routing_matrix(angles)))
-        total = ca.mtimes(a_pinv, q_j) / params.pitch_radii[j]  # sum_{i<=j} l_i k_i
-        l_j = params.segment_lengths[j]
+        a_pinv = ca.DM(np.linalg.pinv(routing_matrix(angles)))
+        total = ca.mtimes(a_pinv, q_j) / routing.pitch_radii[j]  # sum_{i<=j} l_i k_i
+        l_j = routing.segment_lengths[j]
         out.append((total - bent) / l_j)
         bent = total
     return out
@@ -170,8 +145,33 @@ def cdr_kinematics(params: CdrParams, phi, n_points: int | None = None):
     """Tip position (3x1, m), or with ``n_points`` the backbone points (3 x K), for ``phi``."""
     curvatures = segment_curvatures(params, phi)
     arcs = ((k_j[0], k_j[1], l_j)
-            for k_j, l_j in zip(curvatures, params.segment_lengths, strict=True))
+            for k_j, l_j in zip(curvatures, params.routing.segment_lengths, strict=True))
     return arc_chain(arcs, n_points)
+
+
+def tendon_actuators(params: CdrParams) -> tuple[tuple[str, ...], tuple[str, ...], tuple,
+                                                  tuple[float, ...]]:
+    """Names, descriptions, actuator channels and home positions of the robot's tendons.
+
+    One DC-motor PID spool per tendon (m, positive when pulled), numbered segment by segment;
+    the tendons of segment ``j`` (one-based) range over ``+-d_j j max_bend_angle``. Shared by
+    the PCC and the Cosserat plants.
+    """
+    routing = params.routing
+    names, descriptions, actuators = [], [], []
+    for j, angles in enumerate(routing.tendon_angles):
+        limit = routing.pitch_radii[j] * (j + 1) * params.max_bend_angle
+        for k, a in enumerate(angles):
+            nm = f"tendon {j + 1}.{k + 1}"
+            desc = (f"displacement of tendon {k + 1} of segment {j + 1} at "
+                    f"{math.degrees(a):.6g} deg, m, positive when pulled")
+            names.append(nm)
+            descriptions.append(desc)
+            actuators.append(make_actuator(nm, desc, params.transmission, -limit, limit,
+                                           params.motor, params.loop_spec))
+    n = params.n_tendons
+    home = tuple(params.phi_home) if params.phi_home is not None else (0.0,) * n
+    return tuple(names), tuple(descriptions), tuple(actuators), home
 
 
 def build_cdr(params: CdrParams | None = None) -> PlantModel:
@@ -193,18 +193,7 @@ def build_cdr(params: CdrParams | None = None) -> PlantModel:
         "cdr_backbone", [phi], [cdr_kinematics(params, phi, params.n_backbone_points)],
         ["phi"], ["points"],
     )
-    names, descriptions, actuators = [], [], []
-    for j, angles in enumerate(params.tendon_angles):
-        limit = params.pitch_radii[j] * (j + 1) * params.max_bend_angle
-        for k, a in enumerate(angles):
-            nm = f"tendon {j + 1}.{k + 1}"
-            desc = (f"displacement of tendon {k + 1} of segment {j + 1} at "
-                    f"{math.degrees(a):.6g} deg, m, positive when pulled")
-            names.append(nm)
-            descriptions.append(desc)
-            actuators.append(make_actuator(nm, desc, params.transmission, -limit, limit,
-                                           params.motor, params.loop_spec))
-    home = tuple(params.phi_home) if params.phi_home is not None else (0.0,) * n
+    names, descriptions, actuators, home = tendon_actuators(params)
     block = assemble_plant_block(
         "cdr_plant",
         f"{params.n_segments}-segment tendon-driven continuum robot (PCC, Webster and Jones "

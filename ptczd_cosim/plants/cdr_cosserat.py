@@ -94,20 +94,30 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from ..blocks.base import Variable, vector_variables
 from ..errors import ModelError
-from ._types import as_tuple, check_finite, check_positive
+from ._types import PlantModel, check_finite, check_positive, plant_model
+from .actuators import actuator_acceleration
 from .arcs import skew
+from .cdr import CdrParams, tendon_actuators
+from .plant_block import (
+    SolvedKinematics,
+    assemble_plant_block,
+    plant_output_variables,
+    plant_output_vector,
+)
 
 __all__ = [
     "CdrCosseratParams",
     "CosseratModel",
     "build_cosserat",
     "build_cdr_cosserat",
+    "solved_rod",
     "STATUS_MESSAGES",
     "G0",
     "tip_position",
@@ -152,20 +162,16 @@ class CdrCosseratParams:
 
     Parameters
     ----------
+    robot : CdrParams
+        Tendon routing (segment lengths: the stress-free lengths; pitch radii; tendon angles)
+        and tendon actuators: the parameter set of the PCC robot
+        (:class:`~ptczd_cosim.plants.cdr.CdrParams`), so both models describe one robot.
     youngs_modulus : float
         Young's modulus E of the backbone, Pa.
     poisson_ratio : float
         Poisson ratio nu (shear modulus G = E / (2 (1 + nu))), in (-1, 0.5].
     backbone_radius : float
         Radius r of the solid backbone, m.
-    segment_lengths : tuple of float
-        Stress-free length of each segment, m.
-    pitch_radius : float
-        Distance d of the tendons from the backbone axis, m.
-    tendon_angles_deg : tuple of float
-        Angle of each tendon about the backbone axis, degrees from the body x axis towards y.
-    tendon_segments : tuple of int
-        One-based index of the segment at whose distal end each tendon is fixed.
     linear_density : float
         Mass per unit length of the backbone, kg/m. Default: nitinol, 6450 kg/m^3, times the
         cross-section (assumption; the benchmark paper gives no density).
@@ -190,13 +196,10 @@ class CdrCosseratParams:
         Residual (inf-norm, N and N m) at which the root finder stops.
     """
 
+    robot: CdrParams = field(default=CdrParams())
     youngs_modulus: float = 54e9
     poisson_ratio: float = 0.3
     backbone_radius: float = 0.7e-3
-    segment_lengths: tuple[float, ...] = (0.2, 0.2)
-    pitch_radius: float = 10e-3
-    tendon_angles_deg: tuple[float, ...] = (90.0, -30.0, 210.0, 90.0, -30.0, 210.0)
-    tendon_segments: tuple[int, ...] = (1, 1, 1, 2, 2, 2)
     linear_density: float = 6450.0 * math.pi * 0.7e-3**2
     disk_mass: float = 1e-3
     disk_spacing: float = 0.02
@@ -208,34 +211,13 @@ class CdrCosseratParams:
     newton_tol: float = 1e-12
 
     def __post_init__(self) -> None:
+        if not isinstance(self.robot, CdrParams):
+            raise ValueError(f"robot = {self.robot!r}; expected a CdrParams")
         check_positive("youngs_modulus", self.youngs_modulus, "Pa")
         nu = check_finite("poisson_ratio", self.poisson_ratio, "")
         if not -1.0 < nu <= 0.5:
             raise ValueError(f"poisson_ratio = {nu}; expected a value in (-1, 0.5]")
         check_positive("backbone_radius", self.backbone_radius, "m")
-        lengths = as_tuple("segment_lengths", self.segment_lengths)
-        if not lengths:
-            raise ValueError("segment_lengths is empty; expected at least one segment")
-        for j, length in enumerate(lengths):
-            check_positive(f"segment_lengths[{j}]", length, "m")
-        object.__setattr__(self, "segment_lengths", lengths)
-        check_positive("pitch_radius", self.pitch_radius, "m")
-        angles = as_tuple("tendon_angles_deg", self.tendon_angles_deg)
-        for i, a in enumerate(angles):
-            check_finite(f"tendon_angles_deg[{i}]", a, "deg")
-        object.__setattr__(self, "tendon_angles_deg", angles)
-        segs = tuple(int(j) for j in self.tendon_segments)
-        if len(segs) != len(angles):
-            raise ValueError(
-                f"tendon_segments has {len(segs)} entries and tendon_angles_deg {len(angles)}; "
-                "expected one segment index per tendon"
-            )
-        for i, j in enumerate(segs):
-            if not 1 <= j <= len(lengths):
-                raise ValueError(
-                    f"tendon_segments[{i}] = {j}; expected a segment index in 1..{len(lengths)}"
-                )
-        object.__setattr__(self, "tendon_segments", segs)
         if self.linear_density < 0 or not math.isfinite(self.linear_density):
             raise ValueError(f"linear_density = {self.linear_density}; expected >= 0 kg/m")
         if self.disk_mass < 0 or not math.isfinite(self.disk_mass):
@@ -253,12 +235,12 @@ class CdrCosseratParams:
     # ------------------------------------------------------------------ derived quantities
     @property
     def n_tendons(self) -> int:
-        return len(self.tendon_angles_deg)
+        return self.robot.n_tendons
 
     @property
     def length(self) -> float:
         """Total stress-free length, m."""
-        return float(sum(self.segment_lengths))
+        return self.robot.routing.length
 
     @property
     def mass_per_length(self) -> float:
@@ -272,21 +254,6 @@ class CdrCosseratParams:
         area, inertia = math.pi * r**2, math.pi * r**4 / 4.0
         return (np.array([g * area, g * area, e * area]),
                 np.array([e * inertia, e * inertia, 2.0 * g * inertia]))
-
-    def routing(self) -> np.ndarray:
-        """Body-frame tendon offsets ``r_i`` as columns, m (3 x n_tendons)."""
-        a = np.deg2rad(np.asarray(self.tendon_angles_deg))
-        d = self.pitch_radius
-        return np.vstack([d * np.cos(a), d * np.sin(a), np.zeros_like(a)])
-
-    def straight_tendon_lengths(self) -> np.ndarray:
-        """Path length of each tendon along the straight, unloaded robot, m."""
-        ends = np.cumsum(self.segment_lengths)
-        return np.array([ends[j - 1] for j in self.tendon_segments])
-
-    def active(self, segment: int) -> np.ndarray:
-        """0/1 mask of the tendons that run through ``segment`` (zero-based)."""
-        return np.array([1.0 if j - 1 >= segment else 0.0 for j in self.tendon_segments])
 
 
 @dataclass(frozen=True)
@@ -489,7 +456,8 @@ def _build(prm: CdrCosseratParams) -> CosseratModel:
     n = prm.n_tendons
     k_se_np, k_bt_np = prm.stiffness()
     k_se, k_bt = ca.DM(k_se_np), ca.DM(k_bt_np)
-    routing = ca.DM(prm.routing())
+    geometry = prm.robot.routing
+    routing = ca.DM(geometry.offsets())
 
     # --- combined body-frame wrench w(v, u; tau) of rod and tendons (written once) ----------
     # the strain state is v - e3 (not v), so that K_se (v - e3) keeps its precision
@@ -563,9 +531,9 @@ def _build(prm: CdrCosseratParams) -> CosseratModel:
     wcur, inner = w0, ca.MX(0.0)
     points = [p]
     s_prev = 0.0
-    for j, seg_len in enumerate(prm.segment_lengths):
+    for j, seg_len in enumerate(geometry.segment_lengths):
         s_end = s_prev + seg_len
-        mask_j = ca.DM(prm.active(j))
+        mask_j = ca.DM(geometry.active(j))
         tau_j = tau_mx * mask_j
         # split the segment at the point force when it acts on it, else in the middle
         here = (s_push <= s_end) if j == 0 else (s_push > s_prev) * (s_push <= s_end)
@@ -765,7 +733,7 @@ def _status_code(res):
                       ca.if_else(res <= 1e-6, 1, ca.if_else(res <= 1e-3, 2, 3)))
 
 
-def build_cdr_cosserat(params: CdrCosseratParams | None = None, actuation=None):
+def build_cdr_cosserat(params: CdrCosseratParams | None = None) -> PlantModel:
     """The Cosserat-rod CDR plant: kinematics, IFT Jacobian, backbone and the
     ``cdr_cosserat_plant`` block.
 
@@ -817,151 +785,14 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None, actuation=None):
     :func:`_implicit_tip`). The loads are inputs held over a step; their rates are taken as
     zero (a step in a load moves ``r_a`` but not ``r_a_dot``).
     """
-    from ..blocks.base import Block, Variable, vector_variables
-    from ._types import PlantModel
-    from .actuators import (
-        actuator_acceleration,
-        actuator_dynamics,
-        actuator_initial_state,
-        actuator_state_names,
-    )
-    from .cdr import CdrParams, build_cdr
-    from .plant_block import rk4_step
 
     prm = CdrCosseratParams() if params is None else params
-    actuation = CdrParams() if actuation is None else actuation
-    _check_same_geometry(prm, actuation)
-    pcc = build_cdr(actuation)
     model = build_cosserat(prm)
-    acts = pcc.actuators
+    names, descriptions, acts, home = tendon_actuators(prm.robot)
     n = prm.n_tendons
-    nz = 6 + n
-    nxa = 5 * n
-    name = "cdr_cosserat_plant"
-
-    pcc_names = [v.name.split("[")[0] for v in pcc.block.outputs]
-    order = list(dict.fromkeys(pcc_names))
-    known = ("r_a", "r_a_dot", "r_a_ddot", "phi", "J", "phi_dot", "phi_ddot")
-    missing = [g for g in order if g not in known]
-    if missing:
-        raise ModelError(f"{name}: the PCC plant has outputs {missing} this block cannot give")
-    ny = len(pcc.block.outputs) + n + 1
-
-    def solved_outputs(xa, loads, guess):
-        """Outputs (the PCC plant's, then tensions and residual), the solution and its
-        sensitivity to the actuators at the actuator state ``xa`` under ``loads``,
-        warm-started from ``guess``."""
-        phi, phi_dot = xa[:n], xa[n:2 * n]
-        phi_ddot = actuator_acceleration(acts, xa)
-        r_a, jac, z_sol, res, curv, dz_dphi = model.tip_displacement(phi, loads, guess, phi_dot)
-        groups = {"r_a": r_a, "r_a_dot": ca.mtimes(jac, phi_dot),
-                  "r_a_ddot": ca.mtimes(jac, phi_ddot) + curv, "phi": phi,
-                  "J": ca.reshape(jac.T, 3 * n, 1), "phi_dot": phi_dot, "phi_ddot": phi_ddot}
-        y_all = ca.vertcat(*(groups[g] for g in order), z_sol[6:], res)
-        return y_all, z_sol, ca.reshape(dz_dphi, nz * n, 1)
-
-    sizes = {"r_a": 3, "r_a_dot": 3, "r_a_ddot": 3, "phi": n, "J": 3 * n, "phi_dot": n,
-             "phi_ddot": n}
-    phi_at = sum(sizes[g] for g in order[:order.index("phi")])
-    # state layout: actuators, warm start z, its sensitivity dz/dphi (column-major), outputs
-    o_z, o_s = nxa, nxa + nz
-    o_y = o_s + nz * n
-
-    t, h = ca.MX.sym("t"), ca.MX.sym("h")
-    x = ca.MX.sym("x", o_y + ny)
-    u = ca.MX.sym("u", n + 8)
-    p = ca.MX.sym("p", n + 5)
-    phi_cmd, f_tip, f_push, grav, m_load = u[:n], u[n:n + 3], u[n + 3:n + 6], u[n + 6], u[n + 7]
-    phi0, s_push, g_vec, mu = p[:n], p[n], p[n + 1:n + 4], p[n + 4]
-    loads = ca.vertcat(f_tip + m_load * g_vec, f_push, s_push, grav * mu * g_vec)
-    xa, guess, sens, y_prev = x[:o_z], x[o_z:o_s], x[o_s:o_y], x[o_y:]
-
-    xs, us = ca.MX.sym("xa", nxa), ca.MX.sym("ua", n)
-    rhs = ca.Function(f"{name}_rhs", [xs, us], [actuator_dynamics(acts, xs, us)])
-    xa_next = rk4_step(rhs, xa, phi_cmd, h, actuation.n_substeps)
-    # predictor: first-order continuation of the last solution to the new actuator positions
-    phi_prev = y_prev[phi_at:phi_at + n]
-    predicted = guess + ca.mtimes(ca.reshape(sens, nz, n), xa_next[:n] - phi_prev)
-    y_new, z_new, s_new = solved_outputs(xa_next, loads, predicted)
-    # a failed solve keeps the state finite: the last outputs and warm start stay, and the
-    # residual (NaN included) is stored as a finite number above the tolerance for `status`
-    ok = y_new[-1] <= RESIDUAL_TOL
-    stored_res = ca.if_else(y_new[-1] <= 1e300, y_new[-1], 1e300)
-    y_next = ca.vertcat(ca.if_else(ok, y_new[:-1], y_prev[:-1]), stored_res)
-    z_next = ca.if_else(ok, z_new, guess)
-    s_next = ca.if_else(ok, s_new, sens)
-
-    xa0 = actuator_initial_state(phi0)
-    y0, z0, s0 = solved_outputs(xa0, ca.DM.zeros(_N_LOADS), ca.DM.zeros(nz))
-    init = ca.Function(f"{name}_init", [p], [ca.vertcat(xa0, z0, s0, y0)], ["p"], ["x0"])
-    output = ca.Function(f"{name}_output", [t, x, u, p], [y_prev], ["t", "x", "u", "p"], ["y"])
-    update = ca.Function(
-        f"{name}_update", [t, h, x, u, p], [ca.vertcat(xa_next, z_next, s_next, y_next)],
-        ["t", "h", "x", "u", "p"], ["x_next"],
-    )
-    status = ca.Function(
-        f"{name}_status", [t, x, u, p], [_status_code(x[-1])], ["t", "x", "u", "p"], ["code"]
-    )
-
-    cdr_in = pcc.block.inputs
-    inputs = (
-        *cdr_in,
-        *vector_variables("f_tip", 3, "N", "external force on the tip, base frame"),
-        *vector_variables("f_push", 3, "N", "external point force at s_push, base frame"),
-        Variable("gravity", "1", "1: weight of backbone and disks on, 0: off", 0.0, 0.0, 1.0),
-        Variable("m_load", "kg", "mass hung from the tip (adds m_load g to the tip force)",
-                 0.0, 0.0, None),
-    )
-    parameters = (
-        *pcc.block.parameters,
-        Variable("s_push", "m", "arc length at which f_push acts", prm.length / 2, 0.0,
-                 prm.length),
-        *vector_variables("g", 3, "m/s2", "gravity in the base frame", (0.0, 0.0, -G0)),
-        Variable("mu", "kg/m", "mass per unit length of backbone and disks",
-                 prm.mass_per_length, 0.0, None),
-    )
-    outputs = (
-        *pcc.block.outputs,
-        *vector_variables("tau", n, "N", "tendon tension"),
-        Variable("residual", "1", "residual of the Cosserat shooting (N and N m, 2-norm)", 0.0),
-    )
-    zname = [f"w0[{i + 1}]" for i in range(6)] + [f"tau_guess[{i + 1}]" for i in range(n)]
-    sname = [f"dz_dphi[{i + 1},{j + 1}]" for j in range(n) for i in range(nz)]
-    yname = [f"y.{v.name}" for v in outputs]
-    block = Block(
-        name=name,
-        description=(
-            f"{len(prm.segment_lengths)}-segment tendon-driven continuum robot, quasi-static "
-            "Cosserat rod (Rucker and Webster 2011) with elastic tendons, external loads and "
-            "DC-motor PID tendon actuators"
-        ),
-        inputs=inputs,
-        outputs=outputs,
-        parameters=parameters,
-        state_names=(*actuator_state_names(n), *zname, *sname, *yname),
-        init=init,
-        output=output,
-        update=update,
-        status=status,
-        status_messages=STATUS_MESSAGES,
-        default_step=1e-3,
-        default_stop=10.0,
-        metadata={
-            **dict(pcc.block.metadata),
-            "robot": "cdr_cosserat",
-            "params": repr(prm),
-            "source": "Rucker and Webster 2011, IEEE T-RO 27(6) (model); Rao et al. 2021, "
-                      "Front. Robot. AI (default geometry and material)",
-            "feedthrough": "none: the outputs are solved in the update and kept in the state",
-            "rates": "r_a_dot = J phi_dot; r_a_ddot = J phi_ddot + second directional "
-                     "derivative along phi_dot (exact, by AD of the implicit tip map); load "
-                     "rates taken as zero",
-        },
-    )
-
     q = ca.MX.sym("phi", n)
     zero_loads = ca.DM.zeros(_N_LOADS)
-    zero_guess = ca.DM.zeros(nz)
+    zero_guess = ca.DM.zeros(6 + n)
     # unloaded robot from the straight guess; NaN (never a wrong shape) when Newton fails
     r_q, jac_q, _, res_q, _, _ = model.tip_displacement(q, zero_loads, zero_guess,
                                                         ca.DM.zeros(n))
@@ -973,40 +804,129 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None, actuation=None):
     points = model.backbone_displacement(q, zero_loads, zero_guess)
     backbone = ca.Function("cdr_cosserat_backbone", [q], [ca.if_else(ok, points, np.nan)],
                            ["phi"], ["points"])
-    return PlantModel(
-        name="cdr_cosserat",
-        kinematics=kin,
-        jacobian=jacf,
-        backbone=backbone,
-        block=block,
-        actuator_names=pcc.actuator_names,
-        actuator_units=pcc.actuator_units,
-        actuator_descriptions=pcc.actuator_descriptions,
-        actuator_lower=pcc.actuator_lower,
-        actuator_upper=pcc.actuator_upper,
-        actuators=acts,
-        phi_home=pcc.phi_home,
-        params=prm,
-        metadata=dict(block.metadata),
+    block = assemble_plant_block(
+        "cdr_cosserat_plant",
+        f"{prm.robot.n_segments}-segment tendon-driven continuum robot, quasi-static "
+        "Cosserat rod (Rucker and Webster 2011) with elastic tendons, external loads and "
+        "DC-motor PID tendon actuators",
+        kin, acts, home, prm.robot.n_substeps,
+        metadata={
+            "robot": "cdr_cosserat",
+            "params": repr(prm),
+            "source": "Rucker and Webster 2011, IEEE T-RO 27(6) (model); Rao et al. 2021, "
+                      "Front. Robot. AI (default geometry and material)",
+        },
+        solved=solved_rod(model, acts, home),
     )
+    return plant_model("cdr_cosserat", kin, jacf, backbone, block, names, descriptions, acts,
+                       home, prm)
 
 
-def _check_same_geometry(prm: CdrCosseratParams, actuation) -> None:
-    """Raise ``ValueError`` unless the PCC parameters describe the same robot."""
-    angles = [math.degrees(a) for seg in actuation.tendon_angles for a in seg]
-    segs = [j + 1 for j, seg in enumerate(actuation.tendon_angles) for _ in seg]
-    radii = set(actuation.pitch_radii)
-    same = (
-        np.allclose(actuation.segment_lengths, prm.segment_lengths, rtol=0, atol=1e-12)
-        and len(angles) == prm.n_tendons
-        and np.allclose(angles, prm.tendon_angles_deg, rtol=0, atol=1e-9)
-        and tuple(segs) == prm.tendon_segments
-        and radii == {prm.pitch_radius}
+def solved_rod(model: CosseratModel, actuators: Sequence,
+               phi_home: Sequence[float]) -> SolvedKinematics:
+    """The rod solved in every update of the ``cdr_cosserat_plant`` block (see
+    :func:`build_cdr_cosserat`), for :func:`~ptczd_cosim.plants.plant_block.assemble_plant_block`.
+
+    Parameters
+    ----------
+    model : CosseratModel
+        The rod's functions (displacement mode).
+    actuators : sequence of Actuator
+        The tendon actuators, one per tendon.
+    phi_home : sequence of float
+        Initial tendon displacements, m.
+
+    Notes
+    -----
+    State after the actuators (``5 n``): the solution ``z = [w0; tau]`` (``6 + n``), its
+    sensitivity ``dz/dphi`` (column-major, ``(6 + n) n``) and the outputs. Inputs after
+    ``phi_cmd``: ``f_tip`` (3), ``f_push`` (3), ``gravity``, ``m_load``; parameters after
+    ``phi0``: ``s_push``, ``g`` (3), ``mu``.
+    """
+    prm = model.params
+    acts, home = tuple(actuators), tuple(phi_home)
+    n = prm.n_tendons
+    nz = 6 + n
+    nxa = 5 * n
+    # r_a, r_a_dot and r_a_ddot precede phi in the outputs (plant_output_vector)
+    phi_at = 9
+    ny = 9 + 6 * n + n + 1
+
+    def solved_outputs(xa, loads, guess):
+        """Outputs (the PCC plant's, then tensions and residual), the solution and its
+        sensitivity to the actuators at the actuator state ``xa`` under ``loads``,
+        warm-started from ``guess``."""
+        phi, phi_dot = xa[:n], xa[n:2 * n]
+        phi_ddot = actuator_acceleration(acts, xa)
+        r_a, jac, z_sol, res, curv, dz_dphi = model.tip_displacement(phi, loads, guess, phi_dot)
+        y_all = plant_output_vector(r_a, ca.mtimes(jac, phi_dot),
+                                    ca.mtimes(jac, phi_ddot) + curv, phi, jac, phi_dot, phi_ddot,
+                                    z_sol[6:], res)
+        return y_all, z_sol, ca.reshape(dz_dphi, nz * n, 1)
+
+    # state layout: actuators, warm start z, its sensitivity dz/dphi (column-major), outputs
+    o_z, o_s = nxa, nxa + nz
+    o_y = o_s + nz * n
+
+    def init(xa0, p):
+        y0, z0, s0 = solved_outputs(xa0, ca.DM.zeros(_N_LOADS), ca.DM.zeros(nz))
+        return z0, s0, y0
+
+    def update(x, u, p, xa_next):
+        f_tip, f_push, grav, m_load = u[n:n + 3], u[n + 3:n + 6], u[n + 6], u[n + 7]
+        s_push, g_vec, mu = p[n], p[n + 1:n + 4], p[n + 4]
+        loads = ca.vertcat(f_tip + m_load * g_vec, f_push, s_push, grav * mu * g_vec)
+        guess, sens, y_prev = x[o_z:o_s], x[o_s:o_y], x[o_y:]
+        # predictor: first-order continuation of the last solution to the new actuator positions
+        phi_prev = y_prev[phi_at:phi_at + n]
+        predicted = guess + ca.mtimes(ca.reshape(sens, nz, n), xa_next[:n] - phi_prev)
+        y_new, z_new, s_new = solved_outputs(xa_next, loads, predicted)
+        # a failed solve keeps the state finite: the last outputs and warm start stay, and the
+        # residual (NaN included) is stored as a finite number above the tolerance for `status`
+        ok = y_new[-1] <= RESIDUAL_TOL
+        stored_res = ca.if_else(y_new[-1] <= 1e300, y_new[-1], 1e300)
+        y_next = ca.vertcat(ca.if_else(ok, y_new[:-1], y_prev[:-1]), stored_res)
+        z_next = ca.if_else(ok, z_new, guess)
+        s_next = ca.if_else(ok, s_new, sens)
+        return z_next, s_next, y_next
+
+    inputs = (
+        *vector_variables("f_tip", 3, "N", "external force on the tip, base frame"),
+        *vector_variables("f_push", 3, "N", "external point force at s_push, base frame"),
+        Variable("gravity", "1", "1: weight of backbone and disks on, 0: off", 0.0, 0.0, 1.0),
+        Variable("m_load", "kg", "mass hung from the tip (adds m_load g to the tip force)",
+                 0.0, 0.0, None),
     )
-    if not same:
-        raise ValueError(
-            "actuation (CdrParams) and params (CdrCosseratParams) describe different robots: "
-            f"segments {actuation.segment_lengths} vs {prm.segment_lengths} m, tendon angles "
-            f"{angles} vs {list(prm.tendon_angles_deg)} deg, pitch radii {sorted(radii)} vs "
-            f"{prm.pitch_radius} m"
-        )
+    parameters = (
+        Variable("s_push", "m", "arc length at which f_push acts", prm.length / 2, 0.0,
+                 prm.length),
+        *vector_variables("g", 3, "m/s2", "gravity in the base frame", (0.0, 0.0, -G0)),
+        Variable("mu", "kg/m", "mass per unit length of backbone and disks",
+                 prm.mass_per_length, 0.0, None),
+    )
+    outputs = (
+        *vector_variables("tau", n, "N", "tendon tension"),
+        Variable("residual", "1", "residual of the Cosserat shooting (N and N m, 2-norm)", 0.0),
+    )
+    zname = [f"w0[{i + 1}]" for i in range(6)] + [f"tau_guess[{i + 1}]" for i in range(n)]
+    sname = [f"dz_dphi[{i + 1},{j + 1}]" for j in range(n) for i in range(nz)]
+    yname = [f"y.{v.name}" for v in (*plant_output_variables(acts, home), *outputs)]
+    if len(yname) != ny:
+        raise ModelError(f"cdr_cosserat_plant: {len(yname)} outputs; the state holds {ny}")
+    return SolvedKinematics(
+        inputs=inputs,
+        parameters=parameters,
+        outputs=outputs,
+        state_names=(*zname, *sname, *yname),
+        init=init,
+        update=update,
+        output=lambda x: x[o_y:],
+        status=lambda x: _status_code(x[-1]),
+        status_messages=STATUS_MESSAGES,
+        metadata={
+            "feedthrough": "none: the outputs are solved in the update and kept in the state",
+            "rates": "r_a_dot = J phi_dot; r_a_ddot = J phi_ddot + second directional "
+                     "derivative along phi_dot (exact, by AD of the implicit tip map); load "
+                     "rates taken as zero",
+        },
+    )

@@ -22,12 +22,18 @@ used by the CDR, the CTR and any other robot model:
 The update integrates the actuator ODE with the classical fourth-order Runge-Kutta method over
 the communication step ``h`` in ``n_substeps`` equal internal steps of ``h / n_substeps``; the
 loop is unrolled into the CasADi graph, so one plant step is one code-generatable function.
+
+A robot whose tip is not a closed-form function of ``phi`` but the solution of equations (a
+quasi-static rod under loads) describes that solution by a :class:`SolvedKinematics`: its
+extra ports and state, how the update solves it after the actuator step and how the outputs are
+read from the state. The block keeps the ports, actuator state, integration and record of every
+other plant.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 
 import casadi as ca
 import numpy as np
@@ -46,9 +52,12 @@ from .actuators import (
 __all__ = [
     "DEFAULT_SUBSTEPS",
     "RK4_STABILITY_RADIUS",
+    "SolvedKinematics",
     "assemble_plant_block",
     "rk4_step",
     "plant_outputs",
+    "plant_output_vector",
+    "plant_output_variables",
 ]
 
 #: Internal RK4 steps per communication step: 0.1 ms at the 1 ms step of the paper's
@@ -89,6 +98,88 @@ def plant_outputs(kinematics: ca.Function, actuators: Sequence[Actuator], x):
     return r_a, r_a_dot, r_a_ddot, phi, jac
 
 
+def plant_output_vector(r_a, r_a_dot, r_a_ddot, phi, jac, phi_dot, phi_ddot, *extra):
+    """The output vector of a plant block, in the order of its output ports.
+
+    ``r_a`` (3, m), ``r_a_dot`` (3, m/s), ``r_a_ddot`` (3, m/s2), ``phi`` (n), the Jacobian
+    ``jac`` (3 x n, stored row-major as ``J[i,j]``), ``phi_dot`` (n), ``phi_ddot`` (n), then the
+    ``extra`` outputs of a :class:`SolvedKinematics`.
+    """
+    n = phi.numel()
+    return ca.vertcat(r_a, r_a_dot, r_a_ddot, phi, ca.reshape(jac.T, 3 * n, 1), phi_dot,
+                      phi_ddot, *extra)
+
+
+def plant_output_variables(actuators: Sequence[Actuator],
+                           phi_home: Sequence[float]) -> tuple[Variable, ...]:
+    """The output ports of a plant block, in the order of :func:`plant_output_vector`.
+
+    ``r_a`` (m), ``r_a_dot`` (m/s), ``r_a_ddot`` (m/s2), ``phi``, ``J`` (row-major),
+    ``phi_dot`` and ``phi_ddot`` (actuator units), with ``phi_home`` as the start of ``phi``.
+    """
+    n = len(actuators)
+    units = [a.unit for a in actuators]
+    jac_unit = units[0] if len(set(units)) == 1 else ""
+    return (
+        *vector_variables("r_a", 3, "m", "tip position r_a (eq. 10)"),
+        *vector_variables("r_a_dot", 3, "m/s", "tip velocity J phi_dot (eq. 11)"),
+        *vector_variables("r_a_ddot", 3, "m/s2", "tip acceleration, exact from the state"),
+        *(Variable(f"phi[{i + 1}]", units[i], f"actual position of {a.name}", phi_home[i])
+          for i, a in enumerate(actuators)),
+        *matrix_variables(
+            "J", 3, n, f"m/{jac_unit}" if jac_unit == "rad" else ("1" if jac_unit == "m" else ""),
+            "exact Jacobian d r_a / d phi (eq. 11)",
+        ),
+        *(Variable(f"phi_dot[{i + 1}]", f"{units[i]}/s", f"actual rate of {a.name}", 0.0)
+          for i, a in enumerate(actuators)),
+        *(Variable(f"phi_ddot[{i + 1}]", f"{units[i]}/s2", f"actual acceleration of {a.name}",
+                   0.0) for i, a in enumerate(actuators)),
+    )
+
+
+@dataclass(frozen=True)
+class SolvedKinematics:
+    """Kinematics solved in the update and carried in the state, for :func:`assemble_plant_block`.
+
+    The block's state is the actuator state (``5 n``) followed by :attr:`state_names`; its
+    inputs, parameters and outputs are those of every plant block followed by :attr:`inputs`,
+    :attr:`parameters` and :attr:`outputs`. The callables take CasADi MX expressions of the
+    block's whole state ``x``, input ``u`` and parameter vector ``p``.
+
+    Parameters
+    ----------
+    inputs, parameters, outputs : tuple of Variable
+        The ports after the plant's own (``phi_cmd``; ``phi0``; ``r_a`` .. ``phi_ddot``).
+    state_names : tuple of str
+        The state after the actuator state.
+    init : callable
+        ``(xa0, p) -> parts``: the state after the actuator state ``xa0`` at rest at ``phi0``,
+        as a sequence of column vectors.
+    update : callable
+        ``(x, u, p, xa_next) -> parts``: the state after the new actuator state ``xa_next``
+        (the RK4 step of the actuators over the communication step).
+    output : callable
+        ``x -> y``: every output (see :func:`plant_output_vector`) read from the state.
+    status : callable
+        ``x -> code``: 0, or ``k`` for the ``k``-th of :attr:`status_messages`.
+    status_messages : tuple of str
+        One message per non-zero status code.
+    metadata : Mapping
+        Facts for the record, added after the block's own.
+    """
+
+    inputs: tuple
+    parameters: tuple
+    outputs: tuple
+    state_names: tuple[str, ...]
+    init: Callable
+    update: Callable
+    output: Callable
+    status: Callable
+    status_messages: tuple[str, ...]
+    metadata: Mapping[str, object]
+
+
 def _symbols(kinematics: ca.Function, n: int):
     """SX when the kinematics can be evaluated on SX (faster, flat C), else MX."""
     try:
@@ -116,6 +207,7 @@ def assemble_plant_block(
     constraint: ca.Function | None = None,
     constraint_messages: Sequence[str] = (),
     metadata: Mapping[str, object] | None = None,
+    solved: SolvedKinematics | None = None,
 ) -> Block:
     """The plant block of a robot with kinematics ``phi -> r_a`` driven by ``actuators``.
 
@@ -142,6 +234,10 @@ def assemble_plant_block(
     metadata : Mapping or None
         Extra facts for the record (parameter sources); the block adds the actuator data, loop
         performance, ``n_substeps`` and the largest stable communication step.
+    solved : SolvedKinematics or None
+        None: the outputs are functions of the actuator state through ``kinematics``. Else the
+        kinematics solved in the update (``kinematics`` then only describes the unloaded robot
+        and is checked for its shape; no ``constraint``).
     """
     actuators = tuple(actuators)
     n = len(actuators)
@@ -168,26 +264,39 @@ def assemble_plant_block(
                 f"[{a.lower}, {a.upper}] {a.unit}"
             )
 
-    sym = _symbols(kinematics, n)
+    if solved is not None and constraint is not None:
+        raise ValueError(f"{name}: a constraint status with solved kinematics is not supported")
+
+    sym = ca.MX if solved is not None else _symbols(kinematics, n)
     nx = 5 * n
+    n_extra = (0, 0, 0) if solved is None else (
+        len(solved.state_names), len(solved.inputs), len(solved.parameters))
     t, h = sym.sym("t"), sym.sym("h")
-    x = sym.sym("x", nx)
-    u = sym.sym("u", n)
-    p = sym.sym("p", n)
+    x = sym.sym("x", nx + n_extra[0])
+    u = sym.sym("u", n + n_extra[1])
+    p = sym.sym("p", n + n_extra[2])
 
     xs, us = sym.sym("x", nx), sym.sym("u", n)
     rhs = ca.Function(f"{name}_rhs", [xs, us], [actuator_dynamics(actuators, xs, us)])
-    r_a, r_a_dot, r_a_ddot, phi, jac = plant_outputs(kinematics, actuators, x)
-    # the actuators' measured rate and acceleration (encoder signals), for controllers whose
-    # estimator takes the actuators' actual motion rather than their own commands
-    y = ca.vertcat(r_a, r_a_dot, r_a_ddot, phi, ca.reshape(jac.T, 3 * n, 1), x[n:2 * n],
-                   actuator_acceleration(actuators, x))
+    if solved is None:
+        r_a, r_a_dot, r_a_ddot, phi, jac = plant_outputs(kinematics, actuators, x)
+        # the actuators' measured rate and acceleration (encoder signals), for controllers whose
+        # estimator takes the actuators' actual motion rather than their own commands
+        y = plant_output_vector(r_a, r_a_dot, r_a_ddot, phi, jac, x[n:2 * n],
+                                actuator_acceleration(actuators, x))
+        x0 = actuator_initial_state(p)
+        x_next = rk4_step(rhs, x, u, h, n_substeps)
+    else:
+        xa0 = actuator_initial_state(p[:n])
+        x0 = ca.vertcat(xa0, *solved.init(xa0, p))
+        xa_next = rk4_step(rhs, x[:nx], u[:n], h, n_substeps)
+        x_next = ca.vertcat(xa_next, *solved.update(x, u, p, xa_next))
+        y = solved.output(x)
 
-    init = ca.Function(f"{name}_init", [p], [actuator_initial_state(p)], ["p"], ["x0"])
+    init = ca.Function(f"{name}_init", [p], [x0], ["p"], ["x0"])
     output = ca.Function(f"{name}_output", [t, x, u, p], [y], ["t", "x", "u", "p"], ["y"])
     update = ca.Function(
-        f"{name}_update", [t, h, x, u, p], [rk4_step(rhs, x, u, h, n_substeps)],
-        ["t", "h", "x", "u", "p"], ["x_next"],
+        f"{name}_update", [t, h, x, u, p], [x_next], ["t", "h", "x", "u", "p"], ["x_next"],
     )
     status = None
     if constraint is not None:
@@ -195,6 +304,10 @@ def assemble_plant_block(
             f"{name}_status", [t, x, u, p], [_status_code(constraint(x[:n]), CONSTRAINT_TOL)],
             ["t", "x", "u", "p"], ["code"],
         )
+    elif solved is not None:
+        status = ca.Function(f"{name}_status", [t, x, u, p], [solved.status(x)],
+                             ["t", "x", "u", "p"], ["code"])
+        messages = tuple(solved.status_messages)
 
     units = [a.unit for a in actuators]
     inputs = tuple(
@@ -207,22 +320,13 @@ def assemble_plant_block(
                  phi_home[i], a.lower, a.upper)
         for i, a in enumerate(actuators)
     )
-    jac_unit = units[0] if len(set(units)) == 1 else ""
-    outputs = (
-        *vector_variables("r_a", 3, "m", "tip position r_a (eq. 10)"),
-        *vector_variables("r_a_dot", 3, "m/s", "tip velocity J phi_dot (eq. 11)"),
-        *vector_variables("r_a_ddot", 3, "m/s2", "tip acceleration, exact from the state"),
-        *(Variable(f"phi[{i + 1}]", units[i], f"actual position of {a.name}", phi_home[i])
-          for i, a in enumerate(actuators)),
-        *matrix_variables(
-            "J", 3, n, f"m/{jac_unit}" if jac_unit == "rad" else ("1" if jac_unit == "m" else ""),
-            "exact Jacobian d r_a / d phi (eq. 11)",
-        ),
-        *(Variable(f"phi_dot[{i + 1}]", f"{units[i]}/s", f"actual rate of {a.name}", 0.0)
-          for i, a in enumerate(actuators)),
-        *(Variable(f"phi_ddot[{i + 1}]", f"{units[i]}/s2", f"actual acceleration of {a.name}",
-                   0.0) for i, a in enumerate(actuators)),
-    )
+    outputs = plant_output_variables(actuators, phi_home)
+    state_names = actuator_state_names(n)
+    if solved is not None:
+        inputs = (*inputs, *solved.inputs)
+        parameters = (*parameters, *solved.parameters)
+        outputs = (*outputs, *solved.outputs)
+        state_names = (*state_names, *solved.state_names)
 
     # fastest mode of the linearised actuator dynamics at rest -> largest stable step
     a_mat = np.asarray(ca.Function("a", [xs, us], [ca.jacobian(rhs(xs, us), xs)])(
@@ -243,13 +347,15 @@ def assemble_plant_block(
         loop_performance={a.name: asdict(loop_performance(a)) for a in _distinct(actuators)},
         feedthrough="none: every output is a function of the state",
     )
+    if solved is not None:
+        meta.update(solved.metadata)
     return Block(
         name=name,
         description=description,
         inputs=inputs,
         outputs=outputs,
         parameters=parameters,
-        state_names=actuator_state_names(n),
+        state_names=state_names,
         init=init,
         output=output,
         update=update,
