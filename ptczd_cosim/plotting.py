@@ -113,9 +113,11 @@ def _stack(d, fmt, idx):
 
 
 def _robot_model(robot: str):
-    from . import plants
+    """The plant model whose backbone the figures draw, or None (not a drawn robot)."""
+    from .plants.registry import ROBOTS
 
-    return {"cdr": plants.build_cdr, "ctr": plants.build_ctr}.get(robot, lambda: None)()
+    entry = ROBOTS.get(robot)
+    return entry.build() if entry is not None and entry.drawn else None
 
 
 def _scenario_figures(out, outcome, sc) -> list[str]:

@@ -35,6 +35,7 @@ import numpy as np
 from ._io import atomic_write
 from .controller import probing_duration
 from .errors import ModelError
+from .plants import registry
 
 __all__ = [
     "Scenario",
@@ -171,7 +172,6 @@ def _controller_parameters(method: str, t_conv: float, phi0, probe, h_ctrl: floa
 
 _CONTROLLER_FMU = {"ours": "ptczd_controller", "oznd": "oznd_controller",
                    "akf": "akf_controller"}
-_PLANT_FMU = {"cdr": "cdr_plant", "ctr": "ctr_plant", "cdr_cosserat": "cdr_cosserat_plant"}
 
 
 #: the two encoder blocks (sensor FMUs without noise) that pass the six actuators' rates and
@@ -218,21 +218,6 @@ def noise_parameters(sigma_r: float = 1e-4, seed: int = 1, omega_f: float = 30.0
     return out
 
 
-def _robot(robot: str):
-    from . import plants
-
-    if robot == "cdr_cosserat":
-        from .plants.cdr_cosserat import build_cdr_cosserat
-
-        return build_cdr_cosserat()
-    return {"cdr": plants.build_cdr, "ctr": plants.build_ctr}[robot]()
-
-
-def _tip(robot: str, phi0) -> np.ndarray:
-    model = _robot(robot)
-    return np.asarray(model.kinematics(np.asarray(phi0, float)), dtype=float).ravel()
-
-
 def _base(name, description, robot, method, t_conv, phi0, probe, reference, duration,
           rate: int = 1, extra_fmus=None, extra_wiring=(), extra_parameters=None,
           actuator_scale=None, probe_settle: float = PROBE_SETTLE, step: float = H) -> Scenario:
@@ -251,7 +236,7 @@ def _base(name, description, robot, method, t_conv, phi0, probe, reference, dura
         **(extra_parameters or {}),
     }
     fmus = {"reference": "reference", "controller": _CONTROLLER_FMU[method],
-            "plant": _PLANT_FMU[robot], "sensor": "sensor",
+            "plant": registry.robot(robot).fmu, "sensor": "sensor",
             **{enc: "sensor" for enc in ENCODERS}, **(extra_fmus or {})}
     return Scenario(
         name=name, description=description, fmus=fmus,
@@ -286,7 +271,7 @@ def cdr_lissajous(method: str = "ours", t_conv: float = 1.0, name: str | None = 
     (``w = 2 pi / 10 s``), centred 20 mm from the initial tip towards the robot's axis, starts
     36 mm from the initial tip; 10 s of tracking after probing.
     """
-    r0 = _tip("cdr", CDR_PHI0)
+    r0 = registry.build_robot("cdr").tip(CDR_PHI0)
     center = r0 + np.array([0.0, -0.02, 0.0])
     return _base(
         name or ("cdr_lissajous" if method == "ours" else f"cdr_lissajous_{method}"),
@@ -296,7 +281,7 @@ def cdr_lissajous(method: str = "ours", t_conv: float = 1.0, name: str | None = 
 
 
 def _ctr_circle() -> Scenario:
-    r0 = _tip("ctr", CTR_PHI0)
+    r0 = registry.build_robot("ctr").tip(CTR_PHI0)
     return _base(
         "ctr_circle",
         "Three-tube CTR (torsionally rigid constant curvature, motor PID rotations and "
@@ -307,7 +292,7 @@ def _ctr_circle() -> Scenario:
 
 
 def _ctr_point() -> Scenario:
-    r0 = _tip("ctr", CTR_PHI0)
+    r0 = registry.build_robot("ctr").tip(CTR_PHI0)
     target = r0 + np.array([-0.01, 0.015, -0.01])
     return _base(
         "ctr_point",
@@ -356,7 +341,7 @@ def _filtered(omega_f: float) -> dict[str, float]:
 
 def _cosserat_circle(name: str, description: str, extra_parameters, extra_fmus=None,
                      extra_wiring=(), duration: float = 20.0) -> Scenario:
-    r0 = _tip("cdr_cosserat", COSSERAT_PHI0)
+    r0 = registry.build_robot("cdr_cosserat").tip(COSSERAT_PHI0)
     extra_parameters = {**_filtered(ROBUST_OMEGA_F), **extra_parameters}
     return _base(name, description, "cdr_cosserat", "ours", 5.0, COSSERAT_PHI0, CDR_PROBE,
                  _circle(r0 + [0.0, -0.01, 0.0], 0.015), duration, rate=ROBUST_RATE,
@@ -573,7 +558,7 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
     """
     from .blocks.reference import build_reference
 
-    model = _robot(sc.robot)
+    model = registry.build_robot(sc.robot)
     ref = build_reference()
     over = {k.split(".", 1)[1]: v for k, v in sc.parameters.items() if k.startswith("reference.")}
     pr = ref.parameter_vector(over)

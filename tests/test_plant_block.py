@@ -1,4 +1,5 @@
-"""The plant blocks: ports, exact derivatives from the state, RK4 order, reuse, codegen."""
+"""The plant blocks: ports, exact derivatives from the state, RK4 order, reuse, codegen; the
+kinematics solved in the update; the robot registry."""
 
 from __future__ import annotations
 
@@ -6,12 +7,18 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ptczd_cosim.blocks.base import Block
+from ptczd_cosim.blocks.base import Block, Variable
 from ptczd_cosim.errors import ModelError
 from ptczd_cosim.plants import build_cdr, build_ctr
 from ptczd_cosim.plants.actuators import actuator_dynamics, make_actuator
 from ptczd_cosim.plants.cdr import TENDON_SPOOL
-from ptczd_cosim.plants.plant_block import assemble_plant_block
+from ptczd_cosim.plants.plant_block import (
+    SolvedKinematics,
+    assemble_plant_block,
+    plant_output_variables,
+    plant_output_vector,
+)
+from ptczd_cosim.plants.registry import ROBOTS, build_robot, robot
 
 #: Exact r_a_ddot (jtimes path) vs the chain rule d/dt r_a_dot = (d r_a_dot / d x) x_dot
 #: evaluated by a separate CasADi Jacobian: the same number by two AD graphs, round-off apart.
@@ -232,3 +239,106 @@ def test_actuator_rate_outputs_are_the_derivatives_of_the_positions(plant):
     fd_acc = (rate[2:] - rate[:-2]) / (2 * h)
     np.testing.assert_allclose(rate[1:-1], fd_rate, atol=1e-3 * np.abs(rate).max())
     np.testing.assert_allclose(acc[1:-1], fd_acc, atol=1e-2 * np.abs(acc).max())
+
+
+# ------------------------------------------------------------- kinematics solved in the update
+#: The same RK4 actuator step evaluated as MX (solved path) and as SX (plain path): the same
+#: operations, at most a few ulps apart.
+SOLVED_RTOL = 1e-14
+
+
+def _linear_solved(a_mat: np.ndarray, n: int) -> SolvedKinematics:
+    """r_a = A phi + c held in the state, c an extra input; extra output k c, k a parameter."""
+    zeros3 = ca.DM.zeros(3)
+
+    def outputs(xa, c, k):
+        phi = xa[:n]
+        return plant_output_vector(ca.mtimes(ca.DM(a_mat), phi) + c, zeros3, zeros3, phi,
+                                   ca.DM(a_mat), xa[n:2 * n], ca.DM.zeros(n), k * c)
+
+    names = [v.name for v in plant_output_variables(
+        [make_actuator(f"a{i}", "test", TENDON_SPOOL, -0.01, 0.01) for i in range(n)],
+        (0.0,) * n)]
+    return SolvedKinematics(
+        inputs=(Variable("c", "m", "offset of the tip", 0.0),),
+        parameters=(Variable("k", "1", "gain of the extra output", 1.0),),
+        outputs=(Variable("extra", "m", "k c", 0.0),),
+        state_names=tuple(f"y.{v}" for v in (*names, "extra")),
+        init=lambda xa0, p: (outputs(xa0, 0.0, p[n]),),
+        update=lambda x, u, p, xa_next: (outputs(xa_next, u[n], p[n]),),
+        output=lambda x: x[5 * n:],
+        status=lambda x: ca.if_else(x[-1] > 1.0, 1, 0),
+        status_messages=("extra output above 1 m",),
+        metadata={"feedthrough": "none: solved in the update"},
+    )
+
+
+def test_solved_kinematics_block_keeps_the_plant_ports_state_and_integration():
+    a_mat = np.array([[1.0, 0.0], [0.5, 2.0], [0.0, -1.0]])
+    phi = ca.SX.sym("phi", 2)
+    kin = ca.Function("lin", [phi], [ca.mtimes(ca.DM(a_mat), phi)])
+    acts = [make_actuator(f"a{i}", "test", TENDON_SPOOL, -0.01, 0.01) for i in range(2)]
+    plain = assemble_plant_block("linear_plant", "linear", kin, acts, (0.0, 0.0))
+    solved = assemble_plant_block("solved_plant", "solved", kin, acts, (0.0, 0.0),
+                                  solved=_linear_solved(a_mat, 2))
+    assert solved.input_names == (*plain.input_names, "c")
+    assert solved.parameter_names == (*plain.parameter_names, "k")
+    assert solved.output_names == (*plain.output_names, "extra")
+    assert solved.n_state == plain.n_state + len(plain.output_names) + 1
+    assert solved.metadata["feedthrough"] == "none: solved in the update"
+    assert solved.status_messages == ("extra output above 1 m",)
+
+    p_plain, p_solved = np.zeros(2), np.array([0.0, 0.0, 3.0])
+    x_plain = np.asarray(plain.init(p_plain)).ravel()
+    x_solved = np.asarray(solved.init(p_solved)).ravel()
+    assert np.array_equal(x_solved[:plain.n_state], x_plain)
+    u = np.array([1e-3, -2e-3])
+    x_plain = np.asarray(plain.update(0.0, 1e-3, x_plain, u, p_plain)).ravel()
+    x_solved = np.asarray(solved.update(0.0, 1e-3, x_solved, np.r_[u, 0.05], p_solved)).ravel()
+    assert np.allclose(x_solved[:plain.n_state], x_plain, rtol=SOLVED_RTOL, atol=0)
+    y = np.asarray(solved.output(1e-3, x_solved, np.r_[u, 0.05], p_solved)).ravel()
+    phi_next = x_plain[:2]
+    assert np.allclose(y[:3], a_mat @ phi_next + 0.05, rtol=SOLVED_RTOL, atol=1e-18)
+    assert y[-1] == pytest.approx(0.15, rel=SOLVED_RTOL)
+    assert float(solved.status(0.0, x_solved, np.r_[u, 0.05], p_solved)) == 0
+
+
+def test_solved_kinematics_status_stops_a_simulation():
+    a_mat = np.eye(3)[:, :2]
+    phi = ca.SX.sym("phi", 2)
+    kin = ca.Function("lin", [phi], [ca.mtimes(ca.DM(a_mat), phi)])
+    acts = [make_actuator(f"a{i}", "test", TENDON_SPOOL, -0.01, 0.01) for i in range(2)]
+    blk = assemble_plant_block("solved_plant", "solved", kin, acts, (0.0, 0.0),
+                               solved=_linear_solved(a_mat, 2))
+    u = np.array([0.0, 0.0, 0.5])  # extra output k c = 1.5 m with k = 3
+    with pytest.raises(ModelError, match="extra output above 1 m"):
+        blk.simulate(np.tile(u, (2, 1)), 1e-3, 2, {"k": 3.0})
+
+
+def test_solved_kinematics_with_a_constraint_raises(ctr):
+    with pytest.raises(ValueError, match="constraint"):
+        assemble_plant_block("x", "x", ctr.kinematics, ctr.actuators, ctr.phi_home,
+                             constraint=ctr.constraint,
+                             constraint_messages=ctr.constraint_messages,
+                             solved=_linear_solved(np.zeros((3, 6)), 6))
+
+
+# ----------------------------------------------------------------------- the robot registry
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_registry_entry_builds_its_plant_and_its_fmu_recipe(name):
+    from ptczd_cosim.fmu.build import CATALOGUE
+
+    entry = robot(name)
+    recipe = CATALOGUE[entry.fmu]
+    assert (recipe.module, recipe.function, recipe.attribute) == (entry.module, entry.builder,
+                                                                  "block")
+    assert {k: getattr(recipe.options, k) for k in entry.export_options} == dict(
+        entry.export_options)
+    model = build_robot(name)
+    assert model.name == name
+    assert model.block.name == entry.fmu
+
+
+def test_registry_rejects_an_unknown_robot():
+    with pytest.raises(ValueError, match="expected one of"):
+        robot("snake")

@@ -32,6 +32,7 @@ from .._io import atomic_write_text
 from .._version import __version__
 from ..blocks.base import Block
 from ..errors import ExportError
+from ..plants.registry import ROBOTS
 from .codegen import ExportOptions, Sources, compiler_version, generate_sources
 from .export import export_fmu
 
@@ -88,18 +89,16 @@ class FmuRecipe:
 
 
 #: name -> recipe of every FMU the project ships (``fmus/<name>.fmu``); a new block adds a line.
+#: The plant FMUs come from the robot registry (:data:`ptczd_cosim.plants.registry.ROBOTS`).
 CATALOGUE: dict[str, FmuRecipe] = {
-    "cdr_plant": FmuRecipe("ptczd_cosim.plants", "build_cdr", attribute="block"),
-    "ctr_plant": FmuRecipe("ptczd_cosim.plants", "build_ctr", attribute="block"),
+    **{r.fmu: FmuRecipe(r.module, r.builder, attribute="block",
+                        options=ExportOptions(**r.export_options))
+       for r in ROBOTS.values()},
     "ptczd_controller": FmuRecipe("ptczd_cosim.controller", "build_controller", {"m": 3, "n": 6}),
     "oznd_controller": FmuRecipe("ptczd_cosim.baselines.oznd", "build_oznd", {"m": 3, "n": 6}),
     "akf_controller": FmuRecipe("ptczd_cosim.baselines.akf", "build_akf", {"m": 3, "n": 6}),
     "reference": FmuRecipe("ptczd_cosim.blocks.reference", "build_reference"),
     "sensor": FmuRecipe("ptczd_cosim.blocks.sensor", "build_sensor"),
-    # a root finder inside (MX, cannot be expanded to SX); -O1 for a shorter compile of 2.6 MB C
-    "cdr_cosserat_plant": FmuRecipe("ptczd_cosim.plants.cdr_cosserat", "build_cdr_cosserat",
-                                    attribute="block",
-                                    options=ExportOptions(expand=False, optimisation="-O1")),
     "disturbance": FmuRecipe("ptczd_cosim.blocks.disturbance", "build_disturbance"),
 }
 #: the FMUs every system of the paper needs (``ptczd-cosim build`` builds the whole catalogue)

@@ -26,11 +26,6 @@ PAPER_DELTA = Fraction(1, 2)
 #: Default right end of the z range of the sign sets (the Measured-by item asks for (0, 1.5]).
 DEFAULT_Z_MAX = Fraction(3, 2)
 
-#: Robots whose actuator loops are checked: name -> (module, builder function).
-_ROBOTS = {"cdr": ("ptczd_cosim.plants.cdr", "build_cdr"),
-           "ctr": ("ptczd_cosim.plants.ctr", "build_ctr")}
-
-
 def configured_p() -> Fraction:
     """The controller's configured p (``ControllerParams.p``), else the paper's 0.9."""
     import dataclasses
@@ -137,11 +132,13 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *, actuators: bool =
     checks.append(intervals.check_paper_delta_any_p(d, best))
     if actuators:
         checks.append(timed("routh_symbolic", routh.symbolic_conditions_check))
-        for robot, (module, builder) in _ROBOTS.items():
-            try:
-                import importlib
+        from ..plants.registry import ROBOTS
 
-                model = getattr(importlib.import_module(module), builder)()
+        for robot, entry in ROBOTS.items():
+            if not entry.check_loops:
+                continue
+            try:
+                model = entry.build()
             except (ImportError, AttributeError) as exc:
                 if notes is not None:
                     notes.append(f"{robot}: actuator loops not checked ({exc})")
