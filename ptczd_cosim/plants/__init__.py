@@ -1,7 +1,12 @@
 """Robot plants: CasADi kinematics with exact Jacobians, DC-motor PID actuators, plant blocks.
 
-``build_cdr(params=None)`` and ``build_ctr(params=None)`` return a frozen
-:class:`~ptczd_cosim.plants._types.PlantModel`. Importing this package does no work; the
+``build_cdr(params=None)``, ``build_ctr(params=None)`` and ``build_cdr_cosserat(params=None)``
+return a frozen :class:`~ptczd_cosim.plants.model.PlantModel`. The PCC CDR and the CTR are
+chains of arcs (:mod:`~ptczd_cosim.plants.arcs`); both CDR models take one tendon routing
+(:class:`~ptczd_cosim.plants.routing.TendonRouting`, inside
+:class:`~ptczd_cosim.plants.cdr.CdrParams`); every plant block is assembled by
+:func:`~ptczd_cosim.plants.plant_block.assemble_plant_block`; the robots by name are in
+:data:`~ptczd_cosim.plants.registry.ROBOTS`. Importing this package does no work; the
 submodules load on first use.
 """
 
@@ -28,10 +33,13 @@ __all__ = [
     "SolvedKinematics",
     "build_cdr_cosserat",
     "CdrCosseratParams",
+    "Robot",
+    "ROBOTS",
+    "build_robot",
 ]
 
 _LAZY = {
-    "PlantModel": "ptczd_cosim.plants._types",
+    "PlantModel": "ptczd_cosim.plants.model",
     "build_cdr": "ptczd_cosim.plants.cdr",
     "CdrParams": "ptczd_cosim.plants.cdr",
     "build_ctr": "ptczd_cosim.plants.ctr",
@@ -49,6 +57,9 @@ _LAZY = {
     "SolvedKinematics": "ptczd_cosim.plants.plant_block",
     "build_cdr_cosserat": "ptczd_cosim.plants.cdr_cosserat",
     "CdrCosseratParams": "ptczd_cosim.plants.cdr_cosserat",
+    "Robot": "ptczd_cosim.plants.registry",
+    "ROBOTS": "ptczd_cosim.plants.registry",
+    "build_robot": "ptczd_cosim.plants.registry",
 }
 
 

@@ -42,7 +42,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelError
-from ._types import check_finite, check_positive
+from .model import check_finite, check_positive
 
 __all__ = [
     "MotorParams",

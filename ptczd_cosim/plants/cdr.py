@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ._types import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .actuators import (
     DEFAULT_LOOP_SPEC,
     SMALL_DC_MOTOR,
@@ -43,6 +42,7 @@ from .actuators import (
     make_actuator,
 )
 from .arcs import arc_chain
+from .model import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .plant_block import DEFAULT_SUBSTEPS, assemble_plant_block
 from .routing import TendonRouting, routing_matrix
 

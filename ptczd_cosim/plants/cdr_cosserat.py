@@ -101,10 +101,10 @@ import numpy as np
 
 from ..blocks.base import Variable, vector_variables
 from ..errors import ModelError
-from ._types import PlantModel, check_finite, check_positive, plant_model
 from .actuators import actuator_acceleration
 from .arcs import skew
 from .cdr import CdrParams, tendon_actuators
+from .model import PlantModel, check_finite, check_positive, plant_model
 from .plant_block import (
     SolvedKinematics,
     assemble_plant_block,

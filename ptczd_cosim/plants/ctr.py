@@ -51,7 +51,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ._types import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .actuators import (
     DEFAULT_LOOP_SPEC,
     SMALL_DC_MOTOR,
@@ -61,6 +60,7 @@ from .actuators import (
     make_actuator,
 )
 from .arcs import arc_chain
+from .model import PlantModel, as_tuple, check_finite, check_positive, plant_model
 from .plant_block import DEFAULT_SUBSTEPS, assemble_plant_block
 
 __all__ = [

@@ -2,7 +2,7 @@
 
 :func:`assemble_plant_block` takes any kinematics ``phi -> r_a`` (a ``casadi.Function``) and a
 set of :class:`~ptczd_cosim.plants.actuators.Actuator` channels and returns the plant block
-used by the CDR, the CTR and any other robot model:
+used by the CDR, the CTR, the Cosserat CDR and any other robot model:
 
 * state: the actuator states (see :func:`~ptczd_cosim.plants.actuators.actuator_state_names`);
 * input: ``phi_cmd[1..n]``, the actuator commands (zero-order hold over a step);
@@ -39,7 +39,6 @@ import casadi as ca
 import numpy as np
 
 from ..blocks.base import Block, Variable, matrix_variables, vector_variables
-from ._types import CONSTRAINT_TOL
 from .actuators import (
     Actuator,
     actuator_acceleration,
@@ -48,6 +47,7 @@ from .actuators import (
     actuator_state_names,
     loop_performance,
 )
+from .model import CONSTRAINT_TOL
 
 __all__ = [
     "DEFAULT_SUBSTEPS",

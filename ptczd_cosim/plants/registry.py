@@ -15,7 +15,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ._types import PlantModel
+    from .model import PlantModel
 
 __all__ = ["Robot", "ROBOTS", "robot", "build_robot"]
 
@@ -29,7 +29,7 @@ class Robot:
     name : str
         Short name used by scenarios and studies (``"cdr"``, ...).
     module, builder : str
-        Module and function that build its :class:`~ptczd_cosim.plants._types.PlantModel`
+        Module and function that build its :class:`~ptczd_cosim.plants.model.PlantModel`
         from default parameters.
     fmu : str
         Name of its plant FMU in the catalogue (:data:`ptczd_cosim.fmu.build.CATALOGUE`).

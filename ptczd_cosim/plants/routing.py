@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._types import as_tuple, check_finite, check_positive
+from .model import as_tuple, check_finite, check_positive
 
 __all__ = ["TendonRouting", "RAO_TENDON_ANGLES", "routing_matrix"]
 

@@ -1,4 +1,5 @@
-"""Types shared by every plant model: the :class:`PlantModel` result and argument checks."""
+"""What every plant model returns: the :class:`PlantModel` result, and the argument checks the
+plant parameter sets share."""
 
 from __future__ import annotations
 
