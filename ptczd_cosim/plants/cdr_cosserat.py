@@ -740,10 +740,9 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None) -> PlantModel:
     Parameters
     ----------
     params : CdrCosseratParams or None
-        Rod, tendon and solver parameters (None: the benchmark robot).
-    actuation : ptczd_cosim.plants.cdr.CdrParams or None
-        Where the tendon actuators (DC motor, spool, PID; ranges, home position, RK4 sub-steps)
-        come from: the same as the PCC robot's. Its geometry must match ``params``.
+        Rod, tendon and solver parameters (None: the benchmark robot). The tendon actuators (DC
+        motor, spool, PID; ranges, home position, RK4 sub-steps) are those of the PCC robot of
+        the same :attr:`CdrCosseratParams.robot` (:func:`~ptczd_cosim.plants.cdr.tendon_actuators`).
 
     Returns
     -------
@@ -753,13 +752,15 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None) -> PlantModel:
 
     Notes
     -----
-    The block has the ports of the PCC plant (``phi_cmd[1..n]`` in; ``r_a``, ``r_a_dot``,
-    ``r_a_ddot``, ``phi``, ``J``, ``phi_dot``, ``phi_ddot`` out) plus load inputs
-    ``f_tip[1..3]`` (N, base frame), ``f_push[1..3]`` (N, base frame, at the arc length given
-    by the parameter ``s_push``), ``gravity`` (0 or 1: switches the weight of backbone and
-    disks on) and ``m_load`` (kg, a mass hung from the tip: ``m_load g`` is added to the tip
-    force), and outputs ``tau[1..n]``
-    (tendon tensions, N) and ``residual`` (of the shooting, N and N m). Parameters:
+    The block is assembled by :func:`~ptczd_cosim.plants.plant_block.assemble_plant_block`
+    with the rod as :class:`~ptczd_cosim.plants.plant_block.SolvedKinematics`
+    (:func:`solved_rod`), so it has the ports of the PCC plant (``phi_cmd[1..n]`` in;
+    ``r_a``, ``r_a_dot``, ``r_a_ddot``, ``phi``, ``J``, ``phi_dot``, ``phi_ddot`` out) plus load
+    inputs ``f_tip[1..3]`` (N, base frame), ``f_push[1..3]`` (N, base frame, at the arc length
+    given by the parameter ``s_push``), ``gravity`` (0 or 1: switches the weight of backbone
+    and disks on) and ``m_load`` (kg, a mass hung from the tip: ``m_load g`` is added to the
+    tip force), and outputs ``tau[1..n]`` (tendon tensions, N) and ``residual`` (of the
+    shooting, N and N m). Parameters:
     ``phi0[1..n]``, ``s_push`` (m), ``g[1..3]`` (gravity in the base frame, m/s^2; default
     ``(0, 0, -9.80665)``), ``mu`` (mass per unit length of backbone and disks, kg/m).
 
