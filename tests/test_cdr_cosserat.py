@@ -378,13 +378,22 @@ def test_block_has_the_pcc_plant_ports_and_actuators_of_the_same_robot(plant):
         *(f"tau[{i + 1}]" for i in range(PRM.n_tendons)), "residual"]
 
 
+#: The unloaded, untensioned rod is straight: its tip is the sum of the segment lengths up to
+#: the round-off of the RK4 sums along s (a few ulps of 0.5 m).
+STRAIGHT_ATOL = 1e-12
+
+
 def test_routing_changes_both_models_alike():
     """A longer second segment: the rod and its actuator ranges follow the one routing."""
     routing = TendonRouting(segment_lengths=(0.2, 0.3))
     prm = cc.CdrCosseratParams(robot=CdrParams(routing=routing))
-    assert prm.length == pytest.approx(0.5, abs=1e-15)
+    assert prm.length == 0.5
     r = cc.tip_position(np.zeros(6), params=prm)
-    assert np.allclose(r, [0, 0, 0.5], atol=1e-12)
+    assert np.max(np.abs(r - [0, 0, 0.5])) < STRAIGHT_ATOL
+    plant = cc.build_cdr_cosserat(prm)
+    assert plant.actuators == build_cdr(prm.robot).actuators
+    # the second segment's tendons may move by d * 2 * max_bend_angle on either side
+    assert plant.actuator_upper[3] == pytest.approx(0.01 * 2 * math.pi / 2, rel=1e-15)
 
 
 @pytest.mark.slow

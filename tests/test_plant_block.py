@@ -298,7 +298,7 @@ def test_solved_kinematics_block_keeps_the_plant_ports_state_and_integration():
     assert np.allclose(x_solved[:plain.n_state], x_plain, rtol=SOLVED_RTOL, atol=0)
     y = np.asarray(solved.output(1e-3, x_solved, np.r_[u, 0.05], p_solved)).ravel()
     phi_next = x_plain[:2]
-    assert np.allclose(y[:3], a_mat @ phi_next + 0.05, rtol=SOLVED_RTOL, atol=1e-18)
+    assert np.allclose(y[:3], a_mat @ phi_next + 0.05, rtol=SOLVED_RTOL, atol=0)
     assert y[-1] == pytest.approx(0.15, rel=SOLVED_RTOL)
     assert float(solved.status(0.0, x_solved, np.r_[u, 0.05], p_solved)) == 0
 
