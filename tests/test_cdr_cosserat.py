@@ -26,7 +26,7 @@ PCC_TOL = {8: 2e-7, 16: 2e-8, 32: 1e-9}
 SAME_SOLUTION_TOL = 1e-9
 #: Central differences with step 1e-3 N (1e-6 m): truncation ~ step^2 |r'''| ~ 1e-8 relative,
 #: solver noise ~ residual / step ~ 1e-12 relative (measured 2.9e-8 for tensions, 1.1e-9 for
-#: displacements); the issue asks for 1e-6.
+#: displacements); 1e-6 bounds both with margin.
 FD_REL_TOL = 1e-6
 #: The second derivative along a direction against central differences of the IFT Jacobian
 #: (step 1e-3 N): truncation ~ step^2 |r''''| ~ 1e-7 relative (measured 1.4e-8); 1e-5 bounds it.
