@@ -94,15 +94,15 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *,
     z_max : float or Fraction
         Right end of the sign sets of h.
     actuators : bool
-        Whether to check the actuator loops (Routh-Hurwitz) of the CDR and the CTR, each
-        with its default parameters.
+        Whether to check the actuator loops (Routh-Hurwitz) of every robot of the registry
+        that has them (:data:`ptczd_cosim.plants.registry.ROBOTS`), each with its default
+        parameters.
 
     Returns
     -------
     CheckSuite
     """
-    from ..plants.cdr import build_cdr
-    from ..plants.ctr import build_ctr
+    from ..plants.registry import ROBOTS
     from .intervals import (
         DEFAULT_PREC,
         DEFAULT_ROOT_TOL,
@@ -145,8 +145,9 @@ def run_all(p=None, delta=PAPER_DELTA, z_max=DEFAULT_Z_MAX, *,
     checks.append(check_paper_delta_any_p(d, best))
     if actuators:
         checks.append(timed("routh_symbolic", symbolic_conditions_check))
-        for robot, build in (("cdr", build_cdr), ("ctr", build_ctr)):
-            checks += timed(f"routh_{robot}", check_robot_loops, robot, build().actuators)
+        for robot, entry in ROBOTS.items():
+            if entry.check_loops:
+                checks += timed(f"routh_{robot}", check_robot_loops, robot, entry.build().actuators)
     settings = {"p": str(q), "delta": str(d), "z_max": str(zm),
                 "precision_bits": DEFAULT_PREC,
                 "root_tol": str(DEFAULT_ROOT_TOL), "timings_s": timings}
