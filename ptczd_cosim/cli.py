@@ -24,7 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "build": ("ptczd_cosim.fmu.cli", "build the project's FMUs into fmus/ (skips unchanged ones)"),
     "verify": ("ptczd_cosim.verify.cli", "certified checks of the paper's stability conditions"),
     "run": ("ptczd_cosim.master.cli", "co-simulate an SSP system (.ssp or .ssd) into CSV/NPZ"),
-    "sweep": ("ptczd_cosim.sweep_cli", "parameter sweeps and Monte Carlo studies of a scenario"),
+    "sweep": ("ptczd_cosim.sweep.cli", "parameter sweeps and Monte Carlo studies of a scenario"),
     "paper": ("ptczd_cosim.paper", "run the paper's studies and write tables, figures, report"),
 }
 

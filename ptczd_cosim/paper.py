@@ -8,18 +8,20 @@
   and noise-polluted (:func:`~ptczd_cosim.scenarios.noise_parameters`, ``seeds`` seeds);
 * the sweep of t_c in {0.5, 1, 2, 5} s on the CDR Lissajous task;
 
-from the SSP systems in ``models/`` through the co-simulation master, and writes
+from the SSP systems in ``models/`` through the co-simulation master -- what a run needs to
+know of its scenario (start of control, t_c, actuator units, push window) is read from the SSD
+(:class:`~ptczd_cosim.ssp.ScenarioInfo`) -- and writes
 ``DIR/table1.csv``, ``DIR/convergence.csv``, ``DIR/runs.csv`` (every run's metrics), figures in
 ``DIR/figures/`` (PNG and PDF) and ``DIR/report.md``. A finished run is reused when its inputs
-(the scenario's SSD and SSV bytes, every FMU's SHA-256, the overrides, the package version) are
-unchanged: its metrics live in ``DIR/runs/<key>.json`` under the hash of those inputs, and its
-recorded signals (for figures) in ``DIR/runs/<key>.npz``; both are written atomically.
+(the scenario's SSD and SSV bytes, every FMU's source hash, the overrides, the package version)
+are unchanged: its metrics live in ``DIR/runs/<key>.json`` under the hash of those inputs, and
+its recorded signals (for figures) in ``DIR/runs/<key>.npz``
+(:class:`~ptczd_cosim.study.RunStore`, atomic writes).
 """
 
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import math
 import time
@@ -32,6 +34,8 @@ import numpy as np
 from ._io import atomic_write
 from ._version import __version__
 from .errors import SimulationError
+from .ssp import ScenarioInfo
+from .study import RunStore, digest, jacobian_signals, models_dir, result_metrics, system_inputs
 
 __all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP"]
 
@@ -71,16 +75,20 @@ class PaperRun:
     labels: Mapping[str, object] = field(default_factory=dict)
 
 
-def paper_runs(seeds: int = 5, stop_time: float | None = None) -> list[PaperRun]:
-    """Every run of the study (``stop_time`` shortens all of them, for tests)."""
-    from .scenarios import PAPER_SCENARIOS, ROBUSTNESS_SCENARIOS, noise_parameters, scenario
+def paper_runs(seeds: int = 5, stop_time: float | None = None,
+               models: str | Path | None = None) -> list[PaperRun]:
+    """Every run of the study (``stop_time`` shortens all of them, for tests); the scenarios'
+    t_c are read from their SSDs in ``models`` (default :func:`~ptczd_cosim.study.models_dir`).
+    """
+    from .scenarios import PAPER_SCENARIOS, ROBUSTNESS_SCENARIOS, noise_parameters
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise ValueError(f"seeds = {seeds!r}; expected an integer >= 1")
+    folder = models_dir() if models is None else Path(models)
     runs = []
     for name in (*PAPER_SCENARIOS, *ROBUSTNESS_SCENARIOS):
-        sc = scenario(name)
-        runs.append(PaperRun(name, name, {}, sc.t_conv, True, "scenario",
+        info = ScenarioInfo.from_ssd(folder / f"{name}.ssd")
+        runs.append(PaperRun(name, name, {}, info.t_conv, True, "scenario",
                              {"method": "ours", "noise": "free"}))
     for method in METHODS:
         name = _SYSTEM[method]
@@ -126,29 +134,11 @@ class RunOutcome:
     signals: str | None
 
 
-def _sha256_bytes(*chunks: bytes) -> str:
-    h = hashlib.sha256()
-    for c in chunks:
-        h.update(len(c).to_bytes(8, "little"))
-        h.update(c)
-    return h.hexdigest()
-
-
-def _input_hash(run: PaperRun, models_dir: Path, fmu_dir: Path) -> str:
-    from .master.instances import file_sha256
-    from .ssp import read_ssd
-
-    ssd = models_dir / f"{run.scenario}.ssd"
-    ssv = models_dir / f"{run.scenario}.ssv"
-    structure = read_ssd(ssd)
-    fmus = sorted({Path(c.source).name for c in structure.components})
-    parts = [ssd.read_bytes(), ssv.read_bytes() if ssv.exists() else b""]
-    parts += [f"{f}={file_sha256(fmu_dir / f)}".encode() for f in fmus]
-    parts.append(json.dumps({"overrides": dict(run.overrides), "labels": dict(run.labels),
-                             "version": __version__}, sort_keys=True).encode())
-    return _sha256_bytes(*parts)
-
-
+def _input_hash(run: PaperRun, models_dir: Path) -> str:
+    """Hash of everything that determines the run's result (see the module docstring)."""
+    _, files, fmus = system_inputs(models_dir / f"{run.scenario}.ssd")
+    return digest({"files": files, "fmus": fmus, "overrides": dict(run.overrides),
+                   "labels": dict(run.labels), "version": __version__})
 
 
 def _signals(res, names):
@@ -160,80 +150,48 @@ def _record_names(n: int = 6) -> list[str]:
     names += [f"plant.r_a[{i}]" for i in (1, 2, 3)]
     names += [f"plant.phi[{i}]" for i in range(1, n + 1)]
     names += [f"controller.phi[{i}]" for i in range(1, n + 1)]
-    names += [f"plant.J[{i},{j}]" for i in (1, 2, 3) for j in range(1, n + 1)]
-    names += [f"controller.J_A[{i},{j}]" for i in (1, 2, 3) for j in range(1, n + 1)]
+    j_names, ja_names = jacobian_signals(n)
+    names += [*j_names, *ja_names]
     names += ["controller.phase"]
     return names
 
 
-def _execute(run: PaperRun, models_dir: Path, fmu_dir: Path, out: Path) -> RunOutcome:
+def _execute(run: PaperRun, models_dir: Path, store: RunStore) -> RunOutcome:
     from .master import simulate
-    from .metrics import error_norm, jacobian_error, tracking_metrics
-    from .scenarios import scenario
 
-    sc = scenario(run.scenario)
-    digest = _input_hash(run, models_dir, fmu_dir)
-    meta_path = out / f"{run.key}.json"
-    npz_path = out / f"{run.key}.npz"
-    if meta_path.exists():
-        try:
-            old = json.loads(meta_path.read_text())
-        except (OSError, ValueError):
-            old = {}
-        if old.get("input_hash") == digest and (not run.keep_signals or npz_path.exists()):
-            return RunOutcome(**{**old, "reused": True})
+    ssd = models_dir / f"{run.scenario}.ssd"
+    info = ScenarioInfo.from_ssd(ssd)
+    key = _input_hash(run, models_dir)
+    old = store.load(run.key, key)
+    if old is not None and (not run.keep_signals or old.get("signals")):
+        return RunOutcome(**{**old, "reused": True})
     t0 = time.perf_counter()
     stop = run.labels.get("stop_time")
-    res = simulate(models_dir / f"{run.scenario}.ssd", stop_time=stop,
-                   parameters=dict(run.overrides), record=_record_names())
+    res = simulate(ssd, stop_time=stop, parameters=dict(run.overrides), record=_record_names())
     wall = time.perf_counter() - t0
-    tau = res.time - sc.t_control
+    tau = res.time - info.t_control
     nan = float("nan")
     e0 = rmse = emax = tconv = jerr = nan
-    phases: dict[str, float] = {}
+    phases: Mapping[str, float] = {}
     if res.completed and tau[-1] > run.t_conv:
-        rd = np.stack([res.data[f"reference.r_d[{i}]"] for i in (1, 2, 3)], axis=1)
-        ra = np.stack([res.data[f"plant.r_a[{i}]"] for i in (1, 2, 3)], axis=1)
-        m = tracking_metrics(tau, rd, ra, run.t_conv)
+        m = result_metrics(res, info.t_control, run.t_conv, info.actuator_scale,
+                           info.push_window)
         e0, rmse, emax, tconv = m.e0, m.e_rmse, m.e_max, m.t_conv
-        scale = np.tile(np.asarray(sc.actuator_scale or np.ones(6)), 3)
-        J = np.stack([res.data[f"plant.J[{i},{j}]"] for i in (1, 2, 3) for j in range(1, 7)], 1)
-        JA = np.stack([res.data[f"controller.J_A[{i},{j}]"] for i in (1, 2, 3)
-                       for j in range(1, 7)], 1) / scale
-        jerr = float(np.median(jacobian_error(JA[tau >= 0], J[tau >= 0])))
-        window = _push_window(sc)
-        if window is not None:
-            phases = _push_phases(tau, error_norm(rd, ra), window, run.t_conv)
+        jerr, phases = m.jacobian_error_median, m.phases
+    npz = store.path(run.key, "npz")
     outcome = RunOutcome(
         run.key, run.scenario, run.group, dict(run.labels), run.t_conv, res.status, res.reason,
-        e0, rmse, emax, tconv, jerr, phases, digest, round(wall, 3), False,
-        npz_path.name if run.keep_signals else None)
+        e0, rmse, emax, tconv, jerr, dict(phases), key, round(wall, 3), False,
+        npz.name if run.keep_signals else None)
+    write_npz = None
     if run.keep_signals:
         sig = _signals(res, ["time", *_record_names()])
-        atomic_write(npz_path, lambda p: np.savez_compressed(p, **sig), ".npz")
-    atomic_write(meta_path, lambda p: Path(p).write_text(
-        json.dumps(asdict(outcome), indent=1, default=_json_default)), ".json")
+
+        def write_npz(p):
+            np.savez_compressed(p, **sig)
+
+    store.save(run.key, asdict(outcome), write_npz)
     return outcome
-
-
-def _push_window(sc) -> tuple[float, float] | None:
-    """Task-time window of a push (from the disturbance block's parameters), or None."""
-    p = sc.parameters
-    if "disturbance.t_on" not in p:
-        return None
-    return p["disturbance.t_on"] - sc.t_control, p["disturbance.t_off"] - sc.t_control
-
-
-def _push_phases(tau, e, window, t_conv) -> dict[str, float]:
-    """Largest error before, during and after a push: before = [t_c, t_on), during =
-    [t_on, t_off), after = [t_off + t_c, end] (recovered within the predefined time)."""
-    on, off = window
-    out = {}
-    for name, sel in (("before_max", (tau >= t_conv) & (tau < on)),
-                      ("during_max", (tau >= on) & (tau < off)),
-                      ("after_max", tau >= off + t_conv)):
-        out[name] = float(np.max(e[sel])) if np.any(sel) else float("nan")
-    return out
 
 
 def _json_default(v):
@@ -283,20 +241,21 @@ PAPER_TABLE1 = {("akf", "free"): (1.2e-3, 2.4e-3), ("akf", "noisy"): (4.8e-3, 4.
                 ("ours", "free"): (1.0e-4, 5.1e-4), ("ours", "noisy"): (5.0e-4, 8.5e-4)}
 
 
-def run_paper(out_dir: str | Path, models_dir: str | Path = "models",
+def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
               fmu_dir: str | Path = "fmus", seeds: int = 5, figures: bool = True,
               stop_time: float | None = None, progress: bool = True) -> list[RunOutcome]:
     """Run the whole study into ``out_dir`` (see the module docstring); returns every run's
     outcome. FMUs missing from ``fmu_dir`` are built first."""
     from .fmu.build import ensure_fmu
-    from .scenarios import scenario
     from .ssp import read_ssd
 
     out = Path(out_dir)
-    runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    models_dir, fmu_dir = Path(models_dir), Path(fmu_dir)
-    runs = paper_runs(seeds, stop_time)
+    store = RunStore(out / "runs", id_field="input_hash", npz_field="signals")
+    from .study import models_dir as package_models
+
+    models_dir = package_models() if models_dir is None else Path(models_dir)
+    fmu_dir = Path(fmu_dir)
+    runs = paper_runs(seeds, stop_time, models_dir)
     needed = sorted({Path(c.source).stem for r in runs
                      for c in read_ssd(models_dir / f"{r.scenario}.ssd").components})
     fmu_bar = None
@@ -317,7 +276,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path = "models",
     outcomes = []
     try:
         for run in runs:
-            outcomes.append(_execute(run, models_dir, fmu_dir, runs_dir))
+            outcomes.append(_execute(run, models_dir, store))
             if bar is not None:
                 bar.set_postfix_str(run.key)
                 bar.update(1)
@@ -340,13 +299,15 @@ def run_paper(out_dir: str | Path, models_dir: str | Path = "models",
     if figures:
         from . import plotting
 
-        figs = plotting.paper_figures(out, outcomes, {o.scenario: scenario(o.scenario)
-                                                      for o in outcomes})
-    _write_report(out, outcomes, t1, conv, figs, wall, fmu_dir, seeds)
+        figs = plotting.paper_figures(out, outcomes, {
+            o.scenario: ScenarioInfo.from_ssd(models_dir / f"{o.scenario}.ssd")
+            for o in outcomes})
+    _write_report(out, outcomes, t1, conv, figs, wall, models_dir, fmu_dir, seeds)
     return outcomes
 
 
-def _write_report(out: Path, outcomes, t1, conv, figs, wall, fmu_dir: Path, seeds: int) -> None:
+def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, fmu_dir: Path,
+                  seeds: int) -> None:
     import casadi
     import fmpy
 
@@ -409,7 +370,7 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, fmu_dir: Path, seed
             lines.append(f"- {key}: " + ", ".join(f"[{Path(f).name}]({f})" for f in files))
     lines += ["", "## Runs", "", "| key | system | overrides | status | input hash |",
               "|---|---|---|---|---|"]
-    from .scenarios import scenario
+    from .ssp import read_ssd
 
     for o in outcomes:
         over = {k: v for k, v in o.labels.items() if k not in ("method", "noise")}
@@ -417,12 +378,15 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, fmu_dir: Path, seed
                      f"`{o.input_hash[:12]}` |")
     lines += ["", "## Parameters of each system", ""]
     for name in sorted({o.scenario for o in outcomes}):
-        sc = scenario(name)
+        structure = read_ssd(models_dir / f"{name}.ssd")
+        sc = ScenarioInfo.from_structure(structure)
+        params = {f"{c}.{k}": v for c, vs in structure.parameter_values().items()
+                  for k, v in vs.items()}
         lines += [f"### {name}", "", sc.description, "",
                   f"Probing ends (task t = 0) at {sc.t_control:g} s; run length "
                   f"{sc.stop_time:g} s; base step {sc.step:g} s; rates {dict(sc.rates) or 1}.",
                   "", "<details><summary>parameter set</summary>", "", "```"]
-        lines += [f"{k} = {v:.10g}" for k, v in sorted(sc.parameters.items())]
+        lines += [f"{k} = {v:.10g}" for k, v in sorted(params.items())]
         lines += ["```", "</details>", ""]
     manifest = fmu_dir / MANIFEST
     if manifest.exists():
@@ -438,7 +402,8 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, fmu_dir: Path, seed
 # ------------------------------------------------------------------------------ CLI
 def register(parser) -> None:
     parser.add_argument("--out", required=True, help="folder for the report, tables, figures")
-    parser.add_argument("--models", default="models", help="folder of the SSP systems")
+    parser.add_argument("--models", default=None,
+                        help="folder of the SSP systems (default: the package's models/)")
     parser.add_argument("--fmu-dir", default="fmus", help="folder of the FMUs (built if missing)")
     parser.add_argument("--seeds", type=int, default=5, help="noise seeds for Table I")
     parser.add_argument("--stop-time", type=float, default=None,
@@ -453,11 +418,12 @@ def run(args) -> int:
     if args.seeds < 1:
         print(f"--seeds {args.seeds}: expected an integer >= 1", file=sys.stderr)
         return 2
-    if not Path(args.models).is_dir():
-        print(f"--models {args.models}: no such folder", file=sys.stderr)
+    models = models_dir() if args.models is None else Path(args.models)
+    if not models.is_dir():
+        print(f"--models {models}: no such folder", file=sys.stderr)
         return 2
     try:
-        outcomes = run_paper(args.out, args.models, args.fmu_dir, args.seeds,
+        outcomes = run_paper(args.out, models, args.fmu_dir, args.seeds,
                              not args.no_figures, args.stop_time, not args.no_progress)
     except (SimulationError, ValueError) as exc:
         print(f"paper: {exc}", file=sys.stderr)

@@ -248,7 +248,9 @@ def _sweep_figure(out, outcomes, scenarios) -> list[str]:
 def paper_figures(out, outcomes, scenarios) -> dict[str, list[str]]:
     """Every figure of the paper's studies into ``out/figures``; returns name -> files
     (relative to ``out``). ``outcomes`` are :class:`~ptczd_cosim.paper.RunOutcome` objects whose
-    signals were kept; ``scenarios`` maps system names to their scenarios."""
+    signals were kept; ``scenarios`` maps system names to their
+    :class:`~ptczd_cosim.ssp.ScenarioInfo` (read from the SSDs: t_control, robot, t_c,
+    actuator scale)."""
     figs: dict[str, list[str]] = {}
     for o in outcomes:
         if o.group == "scenario" and o.signals and o.status == "completed":

@@ -1,4 +1,4 @@
-"""The paper's studies as co-simulation scenarios: SSP systems in ``models/`` and their runs.
+"""The generator of ``models/``: the paper's studies as SSP systems.
 
 A :class:`Scenario` says which FMUs make up the system, how they are wired (by the project's
 shared port names, :data:`~ptczd_cosim.master.wiring.CLOSED_LOOP_WIRING`), the parameter values
@@ -6,9 +6,13 @@ of every component, the communication step, the component rates and the run's le
 :func:`write_models` turns every scenario into ``models/<name>.ssd`` with its parameter set
 ``models/<name>.ssv`` -- standard SSP 1.0 files whose components point at ``../fmus/<fmu>.fmu``,
 so ``ptczd-cosim run models/<name>.ssd`` runs them once the FMUs are built -- and
-:func:`pack_scenario` packs ``fmus/<name>.ssp`` for other tools. The files in ``models/`` are
-the source of truth for what is simulated; this module is how they were made (a test checks
-that they are up to date).
+:func:`pack_scenario` packs ``fmus/<name>.ssp`` for other tools. Each ``.ssd`` carries the
+scenario annotation (:class:`~ptczd_cosim.ssp.ScenarioAnnotation`: robot, method, start of
+control, t_c, actuator units, push window), so the files in ``models/`` are the only run-time
+truth of a scenario: the paper, the figures and the sweeps read them through
+:class:`~ptczd_cosim.ssp.ScenarioInfo` and never call this module. This module is how they
+were made (a test checks that they are up to date); regenerate them with
+``python -m ptczd_cosim.scenarios [--models DIR] [--fmu-dir DIR] [NAME ...]``.
 
 Every scenario starts with the controller's J_A(0) probing phase; the task's t = 0 is the start
 of control, ``t_control = t_probe + (2 n + 1) probe_settle``, and the reference's ``t_start`` is
@@ -25,8 +29,11 @@ if the path required it.
 
 from __future__ import annotations
 
+import argparse
+import functools
 import math
-from collections.abc import Mapping, Sequence
+import sys
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -38,10 +45,11 @@ from .errors import ModelError
 
 __all__ = [
     "Scenario",
-    "SCENARIOS",
+    "SCENARIO_NAMES",
     "PAPER_SCENARIOS",
     "ROBUSTNESS_SCENARIOS",
     "scenario",
+    "scenario_annotation",
     "cdr_lissajous",
     "system_structure",
     "write_models",
@@ -50,6 +58,7 @@ __all__ = [
     "PathCheck",
     "noise_parameters",
     "ENCODERS",
+    "main",
 ]
 
 H = 1e-3  #: base communication step of every scenario, s (the paper's 1 kHz)
@@ -389,63 +398,48 @@ def _cdr_push() -> Scenario:
         extra_wiring=(("disturbance", "f", "plant", "f_push"),), duration=40.0)
 
 
-def _registry() -> dict[str, Scenario]:
-    out = {s.name: s for s in (
-        cdr_lissajous("ours"), cdr_lissajous("oznd"), cdr_lissajous("akf"),
-        _ctr_circle(), _ctr_point(), _cdr_load(), _cdr_push(),
-    )}
-    return out
-
-
-class _Lazy(dict):
-    """Scenarios are built on first access (they evaluate the robot models)."""
-
-    def _fill(self):
-        if not super().__len__():
-            super().update(_registry())
-
-    def __getitem__(self, key):
-        self._fill()
-        return super().__getitem__(key)
-
-    def __iter__(self):
-        self._fill()
-        return super().__iter__()
-
-    def __len__(self):
-        self._fill()
-        return super().__len__()
-
-    def keys(self):
-        self._fill()
-        return super().keys()
-
-    def items(self):
-        self._fill()
-        return super().items()
-
-    def values(self):
-        self._fill()
-        return super().values()
-
-    def __contains__(self, key):
-        self._fill()
-        return super().__contains__(key)
-
-
-#: name -> scenario, for every system in ``models/``.
-SCENARIOS: Mapping[str, Scenario] = _Lazy()
+#: name -> builder of each system in ``models/``; a builder evaluates only its own robot model
+_BUILDERS: dict[str, Callable[[], Scenario]] = {
+    "cdr_lissajous": lambda: cdr_lissajous("ours"),
+    "cdr_lissajous_oznd": lambda: cdr_lissajous("oznd"),
+    "cdr_lissajous_akf": lambda: cdr_lissajous("akf"),
+    "ctr_circle": _ctr_circle,
+    "ctr_point": _ctr_point,
+    "cdr_load": _cdr_load,
+    "cdr_push": _cdr_push,
+}
+#: the name of every system in ``models/``
+SCENARIO_NAMES: tuple[str, ...] = tuple(sorted(_BUILDERS))
 #: the scenarios of the paper's Section IV that ``ptczd-cosim paper`` runs one by one
 PAPER_SCENARIOS = ("cdr_lissajous", "ctr_circle", "ctr_point")
 #: the robustness tests on the Cosserat-rod CDR (slow: ~11 ms per rod solve)
 ROBUSTNESS_SCENARIOS = ("cdr_load", "cdr_push")
 
 
+@functools.cache
 def scenario(name: str) -> Scenario:
-    """The scenario called ``name`` (ValueError listing the known ones otherwise)."""
-    if name not in SCENARIOS:
-        raise ValueError(f"no scenario {name!r}; known: {sorted(SCENARIOS)}")
-    return SCENARIOS[name]
+    """The scenario called ``name``, built on first call (ValueError listing the known ones
+    otherwise)."""
+    if name not in _BUILDERS:
+        raise ValueError(f"no scenario {name!r}; known: {list(SCENARIO_NAMES)}")
+    return _BUILDERS[name]()
+
+
+def scenario_annotation(sc: Scenario):
+    """What the studies read of ``sc`` at run time, as the SSD's scenario annotation.
+
+    The push window is in task time, s: the disturbance block's ``t_on`` and ``t_off`` (model
+    time) minus ``t_control``.
+    """
+    from .ssp import ScenarioAnnotation
+
+    p = sc.parameters
+    window = None
+    if "disturbance.t_on" in p:
+        window = (p["disturbance.t_on"] - sc.t_control, p["disturbance.t_off"] - sc.t_control)
+    return ScenarioAnnotation(robot=sc.robot, method=sc.method, t_control=sc.t_control,
+                              duration=sc.duration, t_conv=sc.t_conv,
+                              actuator_scale=sc.actuator_scale, push_window=window)
 
 
 # ------------------------------------------------------------------------------ SSP files
@@ -473,7 +467,8 @@ def system_structure(sc: Scenario, fmu_dir: str | Path = "fmus", source_prefix: 
                                source=f"{sc.name}.ssv")
     structure = SystemStructure(
         sc.name, comps, connections, parameter_bindings=(binding,),
-        default_experiment=structure.default_experiment, description=sc.description)
+        default_experiment=structure.default_experiment, description=sc.description,
+        scenario=scenario_annotation(sc))
     return structure, {c.source: paths[c.name] for c in comps}
 
 
@@ -496,14 +491,15 @@ def _scaled(con, scale):
 
 def write_models(models_dir: str | Path = "models", fmu_dir: str | Path = "fmus",
                  names: Sequence[str] | None = None) -> list[Path]:
-    """Write ``models/<name>.ssd`` and ``models/<name>.ssv`` for every scenario (or ``names``)."""
+    """Write ``models/<name>.ssd`` and ``models/<name>.ssv`` for every scenario (or ``names``),
+    building missing FMUs into ``fmu_dir``; returns the ``.ssd`` paths."""
     from .ssp import write_ssd
 
     models_dir = Path(models_dir)
     models_dir.mkdir(parents=True, exist_ok=True)
     rel = Path("..") / Path(fmu_dir).name
     out = []
-    for name in names or sorted(SCENARIOS):
+    for name in names or SCENARIO_NAMES:
         structure, _ = system_structure(scenario(name), fmu_dir, f"{rel.as_posix()}/")
         out.append(write_ssd(structure, models_dir / f"{name}.ssd"))
     return out
@@ -520,7 +516,7 @@ def pack_scenario(name: str, models_dir: str | Path = "models",
 
     ssd = Path(models_dir) / f"{name}.ssd"
     if not ssd.exists():
-        raise ModelError(f"{ssd}: no such scenario file; scenarios are {sorted(SCENARIOS)}")
+        raise ModelError(f"{ssd}: no such scenario file; scenarios are {list(SCENARIO_NAMES)}")
     structure = read_ssd(ssd)
     fmus, comps = {}, []
     for c in structure.components:
@@ -530,7 +526,7 @@ def pack_scenario(name: str, models_dir: str | Path = "models",
         fmus[f"resources/{path.name}"] = path
     packed = SystemStructure(structure.name, tuple(comps), structure.connections,
                              structure.parameter_bindings, structure.default_experiment,
-                             structure.system_name, structure.description)
+                             structure.system_name, structure.description, structure.scenario)
     target = Path(fmu_dir) / f"{name}.ssp"
     return atomic_write(target, lambda tmp: write_ssp(packed, tmp, fmus), suffix=".ssp")
 
@@ -565,9 +561,10 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
 
     Independently of the controller under test: the exact kinematics and Jacobian (CasADi AD)
     are used to solve the inverse kinematics at ``samples`` points along the path (and at the
-    start point), each by damped Gauss-Newton from the previous solution with the minimum-norm
-    step -- the same redundancy resolution as the pseudo-inverse laws, so the configurations
-    found are the ones the controllers head for. The check holds when every point is solved to
+    start point), each by Newton iterations from the previous solution with the full
+    (undamped) minimum-norm step ``phi += pinv(J) (r_target - r(phi))`` -- the same redundancy
+    resolution as the pseudo-inverse laws, so the configurations found are the ones the
+    controllers head for. The check holds when every point is solved to
     1e-9 m inside the actuator limits (and the CTR's translation constraints) with the
     Jacobian's smallest singular value at least ``min_sigma``.
     """
@@ -603,3 +600,27 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
     detail = (f"{samples} points: worst IK residual {worst:.2e} m, smallest singular value "
               f"{smin:.3f}, smallest limit/constraint margin {margin:.4g}")
     return PathCheck(holds, worst, smin, margin, detail)
+
+
+# ------------------------------------------------------------------------------ command line
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m ptczd_cosim.scenarios``: regenerate ``models/`` (exit status 0)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m ptczd_cosim.scenarios",
+        description="Write models/<name>.ssd and .ssv of the paper's scenarios (FMUs missing "
+        "from --fmu-dir are built first).")
+    parser.add_argument("names", nargs="*", metavar="NAME",
+                        help=f"scenarios to write (default: all of {', '.join(SCENARIO_NAMES)})")
+    parser.add_argument("--models", default="models", help="output folder (default models)")
+    parser.add_argument("--fmu-dir", default="fmus", help="folder of the FMUs (default fmus)")
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.names) - set(SCENARIO_NAMES))
+    if unknown:
+        parser.error(f"unknown scenarios {unknown}; known: {list(SCENARIO_NAMES)}")
+    for path in write_models(args.models, args.fmu_dir, args.names or None):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

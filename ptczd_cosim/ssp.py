@@ -32,6 +32,8 @@ from .errors import ExportError, SimulationError
 
 __all__ = [
     "ANNOTATION_TYPE",
+    "SCENARIO_ANNOTATION_TYPE",
+    "ScenarioInfo",
     "Connector",
     "ParameterSet",
     "ParameterBinding",
@@ -56,6 +58,11 @@ NS = {
 #: Type of the annotations that hold what SSP 1.0 has no element for.
 ANNOTATION_TYPE = "org.ptczd-cosim.master"
 _PT_NS = "http://ptczd-cosim.org/SSP1/master"
+#: Type of the annotation that describes the scenario a system is (:class:`ScenarioInfo`).
+SCENARIO_ANNOTATION_TYPE = "org.ptczd-cosim.scenario"
+_SCENARIO_NS = "http://ptczd-cosim.org/SSP1/scenario"
+_ROBOTS = ("cdr", "ctr", "cdr_cosserat")
+_METHODS = ("ours", "oznd", "akf")
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 _KINDS = ("input", "output", "parameter", "calculatedParameter", "inout", "unspecified")
 _ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -223,6 +230,181 @@ class DefaultExperiment:
             raise ValueError(f"algorithm {self.algorithm!r}; expected one of {_ALGORITHMS}")
 
 
+def _times(what: str, values: Sequence[float] | None, n: int | None) -> tuple[float, ...] | None:
+    if values is None:
+        return None
+    out = tuple(float(v) for v in values)
+    if (n is not None and len(out) != n) or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"scenario annotation: {what} = {values!r}; expected {n or 'some'} "
+                         "finite numbers")
+    return out
+
+
+@dataclass(frozen=True)
+class ScenarioAnnotation:
+    """What the annotation :data:`SCENARIO_ANNOTATION_TYPE` of an ``.ssd`` says about the study.
+
+    Parameters
+    ----------
+    robot : str
+        ``"cdr"``, ``"ctr"`` or ``"cdr_cosserat"``: which robot model the plant FMU is.
+    method : str
+        ``"ours"`` (PTCZD), ``"oznd"`` or ``"akf"``: which controller FMU is in the loop.
+    t_control : float
+        Start of control, s: the end of the J_A(0) probing phase and the task's time 0.
+    duration : float
+        Task length after ``t_control``, s.
+    t_conv : float
+        Design convergence time t_c of the controller (eq. 8, 21), s.
+    actuator_scale : tuple of float or None
+        Plant units per controller unit of each actuator (None: all 1), as written in the
+        linear transformations of the connections between controller and plant.
+    push_window : (float, float) or None
+        Task-time window of the disturbance force on the robot's body, s (None: no push).
+    """
+
+    robot: str
+    method: str
+    t_control: float
+    duration: float
+    t_conv: float
+    actuator_scale: tuple[float, ...] | None = None
+    push_window: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.robot not in _ROBOTS:
+            raise ValueError(f"scenario annotation: robot {self.robot!r}; expected one of "
+                             f"{_ROBOTS}")
+        if self.method not in _METHODS:
+            raise ValueError(f"scenario annotation: method {self.method!r}; expected one of "
+                             f"{_METHODS}")
+        for name in ("t_control", "duration", "t_conv"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"scenario annotation: {name} = {v!r} s; expected > 0")
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "actuator_scale", _times("actuator_scale",
+                                                          self.actuator_scale, None))
+        window = _times("push_window", self.push_window, 2)
+        if window is not None and not window[0] < window[1]:
+            raise ValueError(f"scenario annotation: push_window = {window} s; expected "
+                             "start < end")
+        object.__setattr__(self, "push_window", window)
+
+    def element(self) -> etree._Element:
+        """The ``<ssc:Annotation type="org.ptczd-cosim.scenario">`` element."""
+        ann = etree.Element(_q("ssc", "Annotation"), type=SCENARIO_ANNOTATION_TYPE)
+        attrs = {"robot": self.robot, "method": self.method, "tControl": _fmt(self.t_control),
+                 "duration": _fmt(self.duration), "tConv": _fmt(self.t_conv)}
+        if self.actuator_scale is not None:
+            attrs["actuatorScale"] = " ".join(_fmt(v) for v in self.actuator_scale)
+        if self.push_window is not None:
+            attrs["pushWindow"] = " ".join(_fmt(v) for v in self.push_window)
+        etree.SubElement(ann, f"{{{_SCENARIO_NS}}}Scenario", nsmap={"sc": _SCENARIO_NS},
+                         **attrs)
+        return ann
+
+    @classmethod
+    def from_element(cls, ann: etree._Element) -> ScenarioAnnotation:
+        """Read the annotation element written by :meth:`element`."""
+        e = ann.find(f"{{{_SCENARIO_NS}}}Scenario")
+        if e is None:
+            raise SimulationError(f"annotation {SCENARIO_ANNOTATION_TYPE}: no sc:Scenario element")
+
+        def floats(key: str) -> tuple[float, ...] | None:
+            text = e.get(key)
+            return None if text is None else tuple(float(v) for v in text.split())
+
+        try:
+            return cls(robot=e.get("robot"), method=e.get("method"),
+                       t_control=float(e.get("tControl")), duration=float(e.get("duration")),
+                       t_conv=float(e.get("tConv")), actuator_scale=floats("actuatorScale"),
+                       push_window=floats("pushWindow"))
+        except (TypeError, ValueError) as exc:
+            raise SimulationError(f"annotation {SCENARIO_ANNOTATION_TYPE}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class ScenarioInfo:
+    """Everything a study reads of a scenario at run time, from its ``.ssd`` alone.
+
+    The scenario annotation (:class:`ScenarioAnnotation`) together with what the system itself
+    says: its name and description, the base communication step, the default stop time and the
+    component rates.
+
+    Parameters
+    ----------
+    name : str
+        System name (``models/<name>.ssd``).
+    description : str
+        What the study is and what the run does.
+    annotation : ScenarioAnnotation
+        Robot, method, t_control, duration, t_conv, actuator scale, push window.
+    step : float
+        Base communication step, s.
+    stop_time : float
+        End of the default experiment, s.
+    rates : mapping
+        Component -> stepped every ``rate`` base steps (only those not stepped every step).
+    """
+
+    name: str
+    description: str
+    annotation: ScenarioAnnotation
+    step: float
+    stop_time: float
+    rates: Mapping[str, int] = field(default_factory=dict)
+
+    @property
+    def robot(self) -> str:
+        return self.annotation.robot
+
+    @property
+    def method(self) -> str:
+        return self.annotation.method
+
+    @property
+    def t_control(self) -> float:
+        """Start of control = task time 0, s."""
+        return self.annotation.t_control
+
+    @property
+    def duration(self) -> float:
+        """Task length after ``t_control``, s."""
+        return self.annotation.duration
+
+    @property
+    def t_conv(self) -> float:
+        """Design convergence time t_c, s."""
+        return self.annotation.t_conv
+
+    @property
+    def actuator_scale(self) -> tuple[float, ...] | None:
+        return self.annotation.actuator_scale
+
+    @property
+    def push_window(self) -> tuple[float, float] | None:
+        return self.annotation.push_window
+
+    @classmethod
+    def from_structure(cls, s: SystemStructure) -> ScenarioInfo:
+        """From a read system structure (SimulationError when it has no scenario annotation)."""
+        if s.scenario is None:
+            raise SimulationError(f"system {s.name!r} has no {SCENARIO_ANNOTATION_TYPE} "
+                                  "annotation (not one of the project's scenarios)")
+        de = s.default_experiment
+        if de.step is None or de.stop_time is None:
+            raise SimulationError(f"system {s.name!r}: the default experiment has no step or "
+                                  "stop time")
+        return cls(s.name, s.description or "", s.scenario, de.step, de.stop_time,
+                   {c.name: c.rate for c in s.components if c.rate != 1})
+
+    @classmethod
+    def from_ssd(cls, path: str | Path) -> ScenarioInfo:
+        """Read the scenario described by the ``.ssd`` file ``path``."""
+        return cls.from_structure(read_ssd(path))
+
+
 @dataclass(frozen=True)
 class SystemStructure:
     """An SSP 1.0 system structure with one flat system of FMU components."""
@@ -234,6 +416,7 @@ class SystemStructure:
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
     system_name: str = "root"
     description: str | None = None
+    scenario: ScenarioAnnotation | None = None
 
     def __post_init__(self) -> None:
         names = [c.name for c in self.components]
@@ -419,6 +602,10 @@ def read_ssd(path: str | Path) -> SystemStructure:
                 offset,
             )
         )
+    scenario = None
+    for a in root.findall("ssd:Annotations/ssc:Annotation", NS):
+        if a.get("type") == SCENARIO_ANNOTATION_TYPE:
+            scenario = ScenarioAnnotation.from_element(a)
     de = root.find("ssd:DefaultExperiment", NS)
     experiment = DefaultExperiment()
     if de is not None:
@@ -437,6 +624,7 @@ def read_ssd(path: str | Path) -> SystemStructure:
         default_experiment=experiment,
         system_name=system.get("name", "root"),
         description=root.get("description"),
+        scenario=scenario,
     )
 
 
@@ -537,6 +725,8 @@ def _ssd_element(s: SystemStructure) -> etree._Element:
         attrs["algorithm"] = de.algorithm
     if attrs:
         _add_annotation(dee, **attrs)
+    if s.scenario is not None:
+        etree.SubElement(root, _q("ssd", "Annotations")).append(s.scenario.element())
     return root
 
 

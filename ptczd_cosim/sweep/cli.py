@@ -40,7 +40,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from . import sweep
+    from .. import sweep
 
     try:
         spec = sweep.load_spec(args.spec)
