@@ -37,7 +37,7 @@ from .errors import SimulationError
 from .ssp import ScenarioInfo
 from .study import RunStore, digest, jacobian_signals, models_dir, result_metrics, system_inputs
 
-__all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP"]
+__all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP", "record_names"]
 
 T_CONV_SWEEP = (0.5, 1.0, 2.0, 5.0)
 METHODS = ("ours", "oznd", "akf")
@@ -145,7 +145,10 @@ def _signals(res, names):
     return {n: np.asarray(res.data[n]) for n in names if n in res.data.dtype.names}
 
 
-def _record_names(n: int = 6) -> list[str]:
+def record_names(n: int = 6) -> list[str]:
+    """The variables every paper run records (for its metrics and figures): r_d, r_a (m), the
+    plant's and the controller's actuator positions, the exact Jacobian J and its estimate J_A
+    (eq. 15), and the controller's phase (probing or control)."""
     names = [f"reference.r_d[{i}]" for i in (1, 2, 3)]
     names += [f"plant.r_a[{i}]" for i in (1, 2, 3)]
     names += [f"plant.phi[{i}]" for i in range(1, n + 1)]
@@ -167,7 +170,7 @@ def _execute(run: PaperRun, models_dir: Path, store: RunStore) -> RunOutcome:
         return RunOutcome(**{**old, "reused": True})
     t0 = time.perf_counter()
     stop = run.labels.get("stop_time")
-    res = simulate(ssd, stop_time=stop, parameters=dict(run.overrides), record=_record_names())
+    res = simulate(ssd, stop_time=stop, parameters=dict(run.overrides), record=record_names())
     wall = time.perf_counter() - t0
     tau = res.time - info.t_control
     nan = float("nan")
@@ -185,19 +188,13 @@ def _execute(run: PaperRun, models_dir: Path, store: RunStore) -> RunOutcome:
         npz.name if run.keep_signals else None)
     write_npz = None
     if run.keep_signals:
-        sig = _signals(res, ["time", *_record_names()])
+        sig = _signals(res, ["time", *record_names()])
 
         def write_npz(p):
             np.savez_compressed(p, **sig)
 
     store.save(run.key, asdict(outcome), write_npz)
     return outcome
-
-
-def _json_default(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    raise TypeError(f"cannot serialise {v!r}")
 
 
 def _fmt(v: float) -> str:

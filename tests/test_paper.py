@@ -7,9 +7,11 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from ptczd_cosim import paper, scenarios
+from ptczd_cosim import paper
+from ptczd_cosim.ssp import read_ssd
 
 REPO = Path(__file__).resolve().parents[1]
 # 3 s of task time after the 1.3 s probing phase: enough for t_c = 1 s and the t_c = 0.5 s
@@ -38,10 +40,10 @@ def test_ours_converges_before_t_conv(study):
 def test_three_methods_see_identical_plant_and_noise(study):
     _, runs = study
     a, b = runs["table1-ours-noisy-s1"], runs["table1-oznd-noisy-s1"]
-    ours = scenarios.scenario(a.scenario).parameters
-    oznd = scenarios.scenario(b.scenario).parameters
-    not_ctrl = {k: v for k, v in ours.items() if not k.startswith("controller.")}
-    assert not_ctrl == {k: v for k, v in oznd.items() if not k.startswith("controller.")}
+    ours = read_ssd(REPO / "models" / f"{a.scenario}.ssd").parameter_values()
+    oznd = read_ssd(REPO / "models" / f"{b.scenario}.ssd").parameter_values()
+    ours.pop("controller"), oznd.pop("controller")
+    assert ours == oznd
     # and the runs apply the same noise overrides (same seed, same sensor settings)
     keys = [r for r in paper.paper_runs(2) if r.key in (a.key, b.key)]
     assert keys[0].overrides == keys[1].overrides
@@ -78,3 +80,17 @@ def test_finished_runs_are_reused(study):
     assert all(o.reused for o in again)
     assert {o.key: o.e_rmse for o in again} == pytest.approx({k: o.e_rmse for k, o in runs.items()},
                                                             nan_ok=True)
+
+
+def test_paper_runs_read_t_conv_from_the_ssds():
+    runs = {r.key: r for r in paper.paper_runs(1, models=REPO / "models")}
+    assert runs["ctr_point"].t_conv == 5.0 and runs["cdr_load"].t_conv == 5.0
+    assert runs["cdr_lissajous"].t_conv == 1.0
+
+
+def test_reused_signals_are_the_recorded_ones(study):
+    """The NPZ of a run holds the paper's recorded signals, one sample per base step."""
+    out, runs = study
+    d = np.load(out / "runs" / runs["cdr_lissajous"].signals)
+    assert set(d.files) == {"time", *paper.record_names()}
+    assert d["time"][-1] == pytest.approx(STOP, abs=1e-12)  # exact grid t_k = k h

@@ -8,14 +8,14 @@ import pytest
 
 from ptczd_cosim import metrics, scenarios
 from ptczd_cosim.master import simulate
+from ptczd_cosim.ssp import ScenarioInfo
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def test_models_are_what_the_generator_writes(tmp_path):
     """models/*.ssd and *.ssv are the source of truth; they must be the generator's output
-    (regenerate with ``python -c "from ptczd_cosim.scenarios import write_models;
-    write_models()"`` after changing a scenario)."""
+    (regenerate with ``python -m ptczd_cosim.scenarios`` after changing a scenario)."""
     out = tmp_path / "models"
     fmu_dir = REPO / "fmus"
     written = scenarios.write_models(out, fmu_dir)
@@ -35,6 +35,48 @@ def test_paths_lie_in_the_reachable_workspace(name):
     assert check.min_singular_value > 0.3
 
 
+def test_every_ssd_carries_its_scenario():
+    """What the studies read from an SSD is what the generator's scenario says."""
+    for name in scenarios.SCENARIO_NAMES:
+        info = ScenarioInfo.from_ssd(REPO / "models" / f"{name}.ssd")
+        sc = scenarios.scenario(name)
+        assert info.name == name
+        assert (info.robot, info.method) == (sc.robot, sc.method)
+        assert (info.t_control, info.duration, info.t_conv) == (sc.t_control, sc.duration,
+                                                               sc.t_conv)
+        assert (info.step, info.stop_time, dict(info.rates)) == (sc.step, sc.stop_time,
+                                                                 dict(sc.rates))
+        assert info.actuator_scale == sc.actuator_scale
+        assert info.push_window == scenarios.scenario_annotation(sc).push_window
+    assert ScenarioInfo.from_ssd(REPO / "models" / "cdr_push.ssd").push_window == (25.0, 30.0)
+    assert ScenarioInfo.from_ssd(REPO / "models" / "cdr_load.ssd").push_window is None
+
+
+def test_one_scenario_builds_only_its_own_robot(monkeypatch):
+    built = []
+    original = scenarios._robot
+
+    def counting(robot):
+        built.append(robot)
+        return original(robot)
+
+    monkeypatch.setattr(scenarios, "_robot", counting)
+    scenarios.scenario.cache_clear()
+    try:
+        scenarios.scenario("ctr_point")
+    finally:
+        scenarios.scenario.cache_clear()
+    assert set(built) == {"ctr"}
+
+
+def test_command_line_writes_the_named_models(tmp_path):
+    assert scenarios.main(["--models", str(tmp_path), "--fmu-dir", str(REPO / "fmus"),
+                           "ctr_point"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ctr_point.ssd", "ctr_point.ssv"]
+    assert (tmp_path / "ctr_point.ssd").read_bytes() == (REPO / "models" /
+                                                         "ctr_point.ssd").read_bytes()
+
+
 def test_bad_names_and_parameters():
     with pytest.raises(ValueError, match="no scenario 'nope'; known:"):
         scenarios.scenario("nope")
@@ -46,7 +88,7 @@ def test_bad_names_and_parameters():
 def test_ctr_point_with_a_short_t_conv_converges_before_it():
     """The 5 s task is too long for the default suite; with t_c = 1 s (nu_s = 1) the same
     system must still settle before t_c."""
-    sc = scenarios.scenario("ctr_point")
+    sc = ScenarioInfo.from_ssd(REPO / "models" / "ctr_point.ssd")
     res = simulate(REPO / "models" / "ctr_point.ssd", stop_time=sc.t_control + 2.0,
                    parameters={"controller.t_conv": 1.0, "controller.nu_s": 1.0})
     assert res.completed, res.reason

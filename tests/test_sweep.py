@@ -11,6 +11,7 @@ import pytest
 from ptczd_cosim.master import simulate
 from ptczd_cosim.master.loaded import LoadedSystem
 from ptczd_cosim.metrics import tracking_metrics
+from ptczd_cosim.ssp import ScenarioInfo
 from ptczd_cosim.sweep import (
     DEFAULT_MODELS_DIR,
     METRIC_SIGNALS,
@@ -198,6 +199,18 @@ def test_derived_parameter_from_json_spec(tmp_path):
     runs = plan_runs(load_spec(path))
     assert [r.parameters["controller.nu_s"] for r in runs] == [2.0, 0.5]
     assert list(runs[0].swept) == ["controller.t_conv", "controller.nu_s"]
+
+
+def test_task_time_zero_is_the_ssds_t_control(tmp_path):
+    """The metrics' task time 0 is the scenario's start of control, read from its SSD, and a
+    spec cannot name another."""
+    info = ScenarioInfo.from_ssd(SYSTEM)
+    assert {r.t_control for r in plan_runs(small_spec())} == {info.t_control}
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"scenario": "cdr_lissajous",
+                                "metrics": {"t_control": "reference.t_start"}}))
+    with pytest.raises(ValueError, match=r"unknown keys \['t_control'\]"):
+        load_spec(path)
 
 
 def test_design_spec_derives_nu_s():
