@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import zipfile
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from fmpy.ssp.ssd import read_ssd as fmpy_read_ssd
 from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
+from ptczd_cosim.errors import SimulationError
 from ptczd_cosim.ssp import (
     Component,
     Connection,
@@ -17,6 +19,8 @@ from ptczd_cosim.ssp import (
     DefaultExperiment,
     ParameterBinding,
     ParameterSet,
+    ScenarioAnnotation,
+    ScenarioInfo,
     SystemStructure,
     open_system,
     read_ssd,
@@ -53,7 +57,13 @@ def _structure() -> SystemStructure:
         ),
         parameter_bindings=(ParameterBinding(external, source="resources/system.ssv"),),
         default_experiment=DefaultExperiment(0.5, 10.5, 1e-3, "jacobi"),
+        scenario=SCENARIO,
     )
+
+
+#: the scenario annotation every structure of these tests carries (other tools ignore it)
+SCENARIO = ScenarioAnnotation("ctr", "oznd", 1.3, 9.2, 0.5, (1.0, 0.1), (2.0, 3.5))
+MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
 def test_ssd_round_trip(tmp_path):
@@ -190,3 +200,43 @@ def test_parameter_mappings_are_refused_not_ignored(tmp_path):
     ssd.write_text(text)
     with pytest.raises(SimulationError, match="ParameterMapping"):
         read_ssd(ssd)
+
+
+def test_scenario_info_reads_the_annotation_and_the_system(tmp_path):
+    info = ScenarioInfo.from_ssd(write_ssd(_structure(), tmp_path / "SystemStructure.ssd"))
+    assert info.annotation == SCENARIO
+    assert (info.name, info.description) == ("loop", "a plant and a controller")
+    assert (info.step, info.stop_time, dict(info.rates)) == (1e-3, 10.5, {"ctrl": 10})
+    assert (info.robot, info.method, info.t_control, info.t_conv) == ("ctr", "oznd", 1.3, 0.5)
+    assert info.actuator_scale == (1.0, 0.1) and info.push_window == (2.0, 3.5)
+    plain = dataclasses.replace(_structure(), scenario=None)
+    with pytest.raises(SimulationError, match="no org.ptczd-cosim.scenario annotation"):
+        ScenarioInfo.from_ssd(write_ssd(plain, tmp_path / "plain.ssd"))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"robot": "snake"}, "robot 'snake'"),
+        ({"method": "pid"}, "method 'pid'"),
+        ({"t_control": 0.0}, "t_control = 0.0 s; expected > 0"),
+        ({"push_window": (3.0, 2.0)}, "start < end"),
+        ({"push_window": (1.0,)}, "expected 2 finite numbers"),
+    ],
+)
+def test_bad_scenario_annotations_are_rejected(kwargs, match):
+    base = dict(robot="cdr", method="ours", t_control=1.3, duration=10.0, t_conv=1.0)
+    with pytest.raises(ValueError, match=match):
+        ScenarioAnnotation(**{**base, **kwargs})
+
+
+@pytest.mark.parametrize("ssd", sorted(MODELS.glob("*.ssd")), ids=lambda p: p.stem)
+def test_every_model_validates_and_fmpy_reads_it(ssd, tmp_path):
+    validate_tree(etree.parse(str(ssd)).getroot(), "SystemStructureDescription.xsd")
+    ssp = tmp_path / f"{ssd.stem}.ssp"  # fmpy reads archives: the file's bytes as they are
+    with zipfile.ZipFile(ssp, "w") as zf:
+        zf.write(ssd, "SystemStructure.ssd")
+        zf.write(ssd.with_suffix(".ssv"), ssd.with_suffix(".ssv").name)
+    theirs = fmpy_read_ssd(str(ssp))
+    assert {c.name for c in theirs.system.elements} >= {"controller", "plant", "reference"}
+    assert ScenarioInfo.from_ssd(ssd).name == ssd.stem

@@ -16,13 +16,20 @@ source of truth) and the parameters to vary:
 Each run is identified by a hash of everything that determines its result: the bytes of the
 SSD and its SSV files, each FMU's source hash from the build manifest (its file's SHA-256 when
 the manifest has no entry), the parameter values, the stop time, the recorded variables and the
-metric settings. Its results go to ``<out>/runs/<run_id>.json`` (status, error, metrics,
-parameters) and, with ``output = "npz"``, ``<out>/runs/<run_id>.npz`` (the recorded signals);
-every file is written to a temporary name and moved into place with :func:`os.replace`, the
-JSON last, so a run counts as done exactly when its JSON exists. Running the same sweep into the
-same folder again skips the runs that are done (an interrupted sweep resumes); failed runs are
-recorded with their error and not repeated. ``<out>/summary.csv`` (and ``summary.parquet`` when
+metric settings (:func:`ptczd_cosim.study.system_inputs`). The metrics' task time 0 is the
+scenario's start of control, read from its SSD (:class:`~ptczd_cosim.ssp.ScenarioInfo`). Its
+results go to ``<out>/runs/<run_id>.json`` (status, error, metrics, parameters) and, with
+``output = "npz"``, ``<out>/runs/<run_id>.npz`` (the recorded signals); every file is written
+to a temporary name and moved into place with :func:`os.replace`, the JSON last, so a run
+counts as done exactly when its JSON exists. Running the same sweep into the same folder again
+skips the runs that are done (an interrupted sweep resumes); failed runs are recorded with
+their error and not repeated. ``<out>/summary.csv`` (and ``summary.parquet`` when
 pyarrow is installed) lists every run with its swept values and metrics.
+
+One module per job: :mod:`.spec` (what to run), :mod:`.expressions` (derived values),
+:mod:`.runs` (the runs and their identity), :mod:`.store` (run files and summary),
+:mod:`.workers` (one run, the loaded-system cache), :mod:`.cluster` (Dask), :mod:`.plot` and
+:mod:`.execute` (:func:`run_sweep`); :mod:`.cli` is ``ptczd-cosim sweep``.
 
 Execution: ``workers=0`` runs in this process; otherwise on a Dask ``LocalCluster`` of
 ``workers`` single-threaded processes (the default), or on the existing cluster at
