@@ -35,7 +35,15 @@ from ._io import atomic_write
 from ._version import __version__
 from .errors import SimulationError
 from .ssp import ScenarioInfo
-from .study import RunStore, digest, jacobian_signals, models_dir, result_metrics, system_inputs
+from .study import (
+    METRIC_SIGNALS,
+    RunStore,
+    digest,
+    jacobian_signals,
+    models_dir,
+    result_metrics,
+    system_inputs,
+)
 
 __all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP", "record_names"]
 
@@ -149,8 +157,7 @@ def record_names(n: int = 6) -> list[str]:
     """The variables every paper run records (for its metrics and figures): r_d, r_a (m), the
     plant's and the controller's actuator positions, the exact Jacobian J and its estimate J_A
     (eq. 15), and the controller's phase (probing or control)."""
-    names = [f"reference.r_d[{i}]" for i in (1, 2, 3)]
-    names += [f"plant.r_a[{i}]" for i in (1, 2, 3)]
+    names = [*METRIC_SIGNALS]
     names += [f"plant.phi[{i}]" for i in range(1, n + 1)]
     names += [f"controller.phi[{i}]" for i in range(1, n + 1)]
     j_names, ja_names = jacobian_signals(n)
