@@ -142,11 +142,12 @@ class RunOutcome:
     signals: str | None
 
 
-def _input_hash(run: PaperRun, models_dir: Path) -> str:
-    """Hash of everything that determines the run's result (see the module docstring)."""
-    _, files, fmus = system_inputs(models_dir / f"{run.scenario}.ssd")
-    return digest({"files": files, "fmus": fmus, "overrides": dict(run.overrides),
-                   "labels": dict(run.labels), "version": __version__})
+def _system(run: PaperRun, models_dir: Path, fmu_dir: Path):
+    """The run's system (FMUs from ``fmu_dir``) and the hash of everything that determines its
+    result (see the module docstring)."""
+    structure, files, fmus = system_inputs(models_dir / f"{run.scenario}.ssd", fmu_dir)
+    return structure, digest({"files": files, "fmus": fmus, "overrides": dict(run.overrides),
+                              "labels": dict(run.labels), "version": __version__})
 
 
 def _signals(res, names):
@@ -166,18 +167,19 @@ def record_names(n: int = 6) -> list[str]:
     return names
 
 
-def _execute(run: PaperRun, models_dir: Path, store: RunStore) -> RunOutcome:
+def _execute(run: PaperRun, models_dir: Path, fmu_dir: Path, store: RunStore) -> RunOutcome:
     from .master import simulate
 
     ssd = models_dir / f"{run.scenario}.ssd"
-    info = ScenarioInfo.from_ssd(ssd)
-    key = _input_hash(run, models_dir)
+    structure, key = _system(run, models_dir, fmu_dir)
+    info = ScenarioInfo.from_structure(structure)
     old = store.load(run.key, key)
     if old is not None and (not run.keep_signals or old.get("signals")):
         return RunOutcome(**{**old, "reused": True})
     t0 = time.perf_counter()
     stop = run.labels.get("stop_time")
-    res = simulate(ssd, stop_time=stop, parameters=dict(run.overrides), record=record_names())
+    res = simulate(structure, stop_time=stop, base=ssd.parent, parameters=dict(run.overrides),
+                   record=record_names())
     wall = time.perf_counter() - t0
     tau = res.time - info.t_control
     nan = float("nan")
@@ -249,7 +251,8 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
               fmu_dir: str | Path = "fmus", seeds: int = 5, figures: bool = True,
               stop_time: float | None = None, progress: bool = True) -> list[RunOutcome]:
     """Run the whole study into ``out_dir`` (see the module docstring); returns every run's
-    outcome. FMUs missing from ``fmu_dir`` are built first."""
+    outcome. FMUs missing from ``fmu_dir`` are built first, and the runs take their FMUs from
+    there (whatever folder the SSDs' sources name)."""
     from .fmu.build import ensure_fmu
     from .ssp import read_ssd
 
@@ -280,7 +283,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     outcomes = []
     try:
         for run in runs:
-            outcomes.append(_execute(run, models_dir, store))
+            outcomes.append(_execute(run, models_dir, fmu_dir, store))
             if bar is not None:
                 bar.set_postfix_str(run.key)
                 bar.update(1)

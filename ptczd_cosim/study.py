@@ -22,7 +22,7 @@ import importlib.util
 import json
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,6 +41,7 @@ __all__ = [
     "sha256",
     "digest",
     "system_inputs",
+    "with_fmus_from",
     "RunStore",
     "RunMetrics",
     "result_metrics",
@@ -111,12 +112,39 @@ def digest(identity: Mapping[str, object]) -> str:
     return sha256(json.dumps(identity, sort_keys=True).encode())
 
 
-def system_inputs(ssd: str | Path) -> tuple[SystemStructure, dict[str, str], dict[str, str]]:
+def with_fmus_from(structure: SystemStructure, base: str | Path,
+                   fmu_dir: str | Path | None = None) -> SystemStructure:
+    """``structure`` with every component's source an absolute path: ``fmu_dir / <file name>``
+    (the FMUs built there, e.g. by ``ptczd-cosim build``), or where the source points relative
+    to ``base`` (the SSD's folder) when ``fmu_dir`` is None.
+
+    The scenario files of an installed package point at ``../fmus/`` beside themselves, where
+    no FMUs are; ``fmu_dir`` says where they are instead.
+    """
+    folder = None if fmu_dir is None else Path(fmu_dir).resolve()
+    comps = tuple(
+        replace(c, source=str(folder / Path(c.source).name if folder is not None
+                              else (Path(base) / c.source).resolve()))
+        for c in structure.components)
+    return replace(structure, components=comps)
+
+
+def system_inputs(ssd: str | Path, fmu_dir: str | Path | None = None
+                  ) -> tuple[SystemStructure, dict[str, str], dict[str, str]]:
     """The structure of a system, the hashes of its SSD/SSV files and of its FMUs.
+
+    Parameters
+    ----------
+    ssd : path
+        The ``.ssd`` file.
+    fmu_dir : path, optional
+        Take the FMUs from this folder (by file name) instead of where the SSD points
+        (:func:`with_fmus_from`).
 
     Returns
     -------
     structure : SystemStructure
+        With absolute component sources.
     files : dict
         File name (relative to the SSD) -> SHA-256 of its bytes.
     fmus : dict
@@ -134,7 +162,7 @@ def system_inputs(ssd: str | Path) -> tuple[SystemStructure, dict[str, str], dic
     ssd = Path(ssd)
     if not ssd.exists():
         raise ValueError(f"{ssd}: no such scenario file (is the scenario name right?)")
-    structure = read_ssd(ssd)
+    structure = with_fmus_from(read_ssd(ssd), ssd.parent, fmu_dir)
     files = {ssd.name: sha256(ssd.read_bytes())}
     bindings = list(structure.parameter_bindings)
     for c in structure.components:
@@ -145,7 +173,7 @@ def system_inputs(ssd: str | Path) -> tuple[SystemStructure, dict[str, str], dic
     manifests: dict[Path, dict] = {}
     fmus = {}
     for c in structure.components:
-        path = (ssd.parent / c.source).resolve()
+        path = Path(c.source)
         if path.parent not in manifests:
             m = path.parent / "manifest.json"
             manifests[path.parent] = json.loads(m.read_text()) if m.exists() else {}

@@ -3,6 +3,7 @@ run store (resume, half-written records, missing NPZ) and the metrics of a resul
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -81,3 +82,22 @@ def test_metrics_of_a_result_are_the_tracking_metrics():
     assert (m.e0, m.e_rmse, m.e_max, m.t_conv, m.t_conv_design) == (
         ref.e0, ref.e_rmse, ref.e_max, ref.t_conv, ref.t_conv_design)
     assert math.isnan(m.jacobian_error_median) and m.phases == {}
+
+
+def test_fmus_can_come_from_another_folder(tmp_path):
+    """Installed scenario files point at ../fmus beside themselves; the studies take the FMUs
+    from the folder they were built into, with the same identity when they are the same."""
+    import shutil
+
+    ssd = model_path("ctr_point")
+    structure, files, fmus = system_inputs(ssd)
+    for c in structure.components:
+        shutil.copy(c.source, tmp_path / Path(c.source).name)
+    manifest = Path(structure.components[0].source).parent / "manifest.json"
+    if manifest.exists():
+        shutil.copy(manifest, tmp_path / "manifest.json")
+    moved, files2, fmus2 = system_inputs(ssd, tmp_path)
+    assert {Path(c.source).parent for c in moved.components} == {tmp_path.resolve()}
+    assert (files2, fmus2) == (files, fmus)
+    with pytest.raises(ValueError, match="no such FMU"):
+        system_inputs(ssd, tmp_path / "empty")
