@@ -36,12 +36,16 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._io import atomic_write
 from .controller import probing_duration
 from .errors import ModelError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .ssp import ScenarioAnnotation
 
 __all__ = [
     "Scenario",
@@ -425,7 +429,7 @@ def scenario(name: str) -> Scenario:
     return _BUILDERS[name]()
 
 
-def scenario_annotation(sc: Scenario):
+def scenario_annotation(sc: Scenario) -> ScenarioAnnotation:
     """What the studies read of ``sc`` at run time, as the SSD's scenario annotation.
 
     The push window is in task time, s: the disturbance block's ``t_on`` and ``t_off`` (model
