@@ -53,13 +53,13 @@ def test_every_ssd_carries_its_scenario():
 
 def test_one_scenario_builds_only_its_own_robot(monkeypatch):
     built = []
-    original = scenarios._robot
+    original = scenarios.registry.build_robot
 
     def counting(robot):
         built.append(robot)
         return original(robot)
 
-    monkeypatch.setattr(scenarios, "_robot", counting)
+    monkeypatch.setattr(scenarios.registry, "build_robot", counting)
     scenarios.scenario.cache_clear()
     try:
         scenarios.scenario("ctr_point")
