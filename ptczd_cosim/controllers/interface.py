@@ -15,7 +15,12 @@ Phases
    seconds and records the tip position; then for each actuator ``i`` it commands
    ``phi0 + probe_delta[i] e_i`` for ``probe_settle`` seconds, records the tip position, divides
    the displacement from the last rest position by ``probe_delta[i]`` (column ``i`` of J_A(0)),
-   restores ``phi0`` and waits ``probe_settle`` again. Segment ``j`` of the schedule covers
+   restores ``phi0`` and waits ``probe_settle`` again. A "recorded" tip position is the mean of
+   the samples in the last ``probe_window`` fraction of the hold, the sample at its end included
+   (``probe_window = 0``: that one sample, as Sec. III-D describes the measurement). Under
+   measurement noise of standard deviation sigma a single sample makes column ``i`` wrong by
+   about ``sqrt(2) sigma / probe_delta[i]``; averaging N samples divides that by ``sqrt(N)``.
+   Segment ``j`` of the schedule covers
    ``[t_probe + j T, t_probe + (j+1) T)`` with ``T = probe_settle``; the segment is read from the
    time argument, never from an accumulated clock. Control starts at
    ``t_probe + (2 n + 1) T`` (:func:`probing_duration`).
@@ -97,6 +102,7 @@ _STATUS_TAIL = (
     "probe_settle must be > 0 s",
     "phi_min[i] must not exceed phi_max[i], and phi_dot_max[i] must be > 0",
     "the guard parameters phi_dot_min, manip_min, damping_max must be >= 0",
+    "probe_window must satisfy 0 <= probe_window < 1",
 )
 
 
@@ -170,6 +176,9 @@ class SharedParams:
         Actuator position limits (actuator units).
     phi_dot_max : sequence of float
         Actuator rate limits (actuator units/s), > 0.
+    probe_window : float
+        Fraction of each probing hold, at its end, over which the recorded tip position is
+        averaged, 0 <= probe_window < 1 (0: the single sample at the end of the hold).
     actuator_feedback : int
         0: the estimator takes the block's own command rate and acceleration as the actuators'
         (the paper's idealisation, exact when the actuators follow the commands without lag);
@@ -200,6 +209,7 @@ class SharedParams:
     phi_dot_max: float | Sequence[float] = 1e6
     actuator_feedback: int = 0
     t_conv: float = DEFAULT_T_CONV
+    probe_window: float = 0.2
 
     def __post_init__(self) -> None:
         _check_dimensions(self)
@@ -268,6 +278,9 @@ def _check_probing_and_guards(par) -> None:
         v = getattr(par, name)
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{name} = {v!r}; expected a finite number >= 0")
+    if not (math.isfinite(par.probe_window) and 0 <= par.probe_window < 1):
+        raise ValueError(f"probe_window = {par.probe_window!r}; expected 0 <= probe_window < 1 "
+                         "(a fraction of the probing hold)")
     if not math.isfinite(par.t_probe):
         raise ValueError(f"t_probe = {par.t_probe!r}; expected a finite time in s")
     deltas = _vec(par.probe_delta, par.n, "probe_delta")
@@ -297,6 +310,8 @@ def _probing_and_guard_variables(par) -> tuple[Variable, ...]:
         Variable("probe_settle", "s", "hold time of each probing segment",
                  par.probe_settle, 0.0),
         Variable("t_probe", "s", "time at which probing starts", par.t_probe),
+        Variable("probe_window", "1", "fraction of each probing hold (at its end) over which "
+                 "the tip position is averaged; 0: one sample", par.probe_window, 0.0, 1.0),
         Variable("phi_dot_min", "", "guard: |phi_dot| below which pinv(phi_dot) = 0 (eq. 15)",
                  par.phi_dot_min, 0.0),
         Variable("manip_min", "", "guard: manipulability below which eq. (20) is damped",
@@ -314,7 +329,8 @@ def _probing_and_guard_variables(par) -> tuple[Variable, ...]:
 
 def _probing_and_guard_sizes(n: int) -> dict[str, int]:
     """Sizes of the shared parameters, in vector order."""
-    return {"phi0": n, "probe_delta": n, "probe_settle": 1, "t_probe": 1, "phi_dot_min": 1,
+    return {"phi0": n, "probe_delta": n, "probe_settle": 1, "t_probe": 1, "probe_window": 1,
+            "phi_dot_min": 1,
             "manip_min": 1, "damping_max": 1, "phi_min": n, "phi_max": n, "phi_dot_max": n,
             "actuator_feedback": 1}
 
@@ -360,12 +376,13 @@ def _base_state_sizes(m: int, n: int) -> dict[str, int]:
     """State entries of every controller on this interface, in vector order (a controller may
     append its own)."""
     return {"phi": n, "phi_dot": n, "phi_ddot": n, "J_A": m * n, "r_rest": m,
-            "seg": 1, "nu_c": 1, "r_d_dot_prev": m, "h_prev": 1}
+            "seg": 1, "nu_c": 1, "r_d_dot_prev": m, "h_prev": 1, "r_sum": m, "n_sum": 1}
 
 
 def _base_x0(P, m: int, n: int):
     """Initial values of the entries of :func:`_base_state_sizes` (before probing)."""
-    return ca.vertcat(P["phi0"], ca.DM.zeros(2 * n + m * n + m), -1, 0, ca.DM.zeros(m), 0)
+    return ca.vertcat(P["phi0"], ca.DM.zeros(2 * n + m * n + m), -1, 0, ca.DM.zeros(m), 0,
+                      ca.DM.zeros(m), 0)
 
 
 def _state_names(x_sizes: dict[str, int]) -> tuple[str, ...]:
@@ -401,6 +418,8 @@ class Probing:
     probe_cmd: ca.SX  #: the actuator command of the probing schedule
     starting: ca.SX  #: 1 on the first control step
     controlling: ca.SX  #: 1 from the first control step on
+    r_sum: ca.SX  #: sum of the tip samples of the current averaging window after this step
+    n_sum: ca.SX  #: their number
 
 
 def _probing_step(t, X, U, P, J_A, m: int, n: int) -> Probing:
@@ -412,21 +431,30 @@ def _probing_step(t, X, U, P, J_A, m: int, n: int) -> Probing:
     seg_new = ca.fmin(ca.fmin(ca.fmax(raw, -1), n_seg), X["seg"] + 1)
     crossed = seg_new > X["seg"]
     old = X["seg"]
+    # the recorded position: mean over the window at the end of the hold, this (boundary)
+    # sample included; with an empty window exactly the sample, (0 + r_a) / 1
+    r_meas = (X["r_sum"] + U["r_a"]) / (X["n_sum"] + 1)
+    window_start = (P["t_probe"] + (old + 1) * P["probe_settle"]
+                    - (P["probe_window"] + 1e-9) * P["probe_settle"])
+    in_window = ca.logic_and(old >= 0, t >= window_start)
+    r_sum = ca.if_else(crossed, ca.DM.zeros(m), ca.if_else(in_window, X["r_sum"] + U["r_a"],
+                                                            X["r_sum"]))
+    n_sum = ca.if_else(crossed, 0, ca.if_else(in_window, X["n_sum"] + 1, X["n_sum"]))
     ended_rest = ca.logic_and(crossed, ca.logic_and(old >= 0, ca.fmod(old, 2) == 0))
     ended_probe = ca.logic_and(crossed, ca.fmod(old, 2) == 1)
-    r_rest = ca.if_else(ended_rest, U["r_a"], X["r_rest"])
+    r_rest = ca.if_else(ended_rest, r_meas, X["r_rest"])
     i_probe = (old - 1) / 2  # actuator (0-based) whose probe just ended
     onehot = ca.vertcat(*[ca.if_else(ca.logic_and(ended_probe, i_probe == i), 1, 0)
                           for i in range(n)])
     J_probe = (J_A * ca.repmat(1 - onehot.T, m, 1)
-               + (U["r_a"] - X["r_rest"]) @ (onehot / P["probe_delta"]).T)
+               + (r_meas - X["r_rest"]) @ (onehot / P["probe_delta"]).T)
     i_now = (seg_new - 1) / 2
     probe_cmd = P["phi0"] + ca.vertcat(*[
         ca.if_else(ca.logic_and(ca.fmod(seg_new, 2) == 1, i_now == i), P["probe_delta"][i], 0)
         for i in range(n)])
     starting = ca.logic_and(X["seg"] < n_seg, seg_new >= n_seg)
     controlling = seg_new >= n_seg
-    return Probing(seg_new, r_rest, J_probe, probe_cmd, starting, controlling)
+    return Probing(seg_new, r_rest, J_probe, probe_cmd, starting, controlling, r_sum, n_sum)
 
 
 def _control_start(X, U, P, pr: Probing, nu_start, m: int, n: int):
@@ -487,6 +515,8 @@ def _base_state_next(pr: Probing, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl,
         ca.if_else(pr.controlling, nu_c, 0),
         U["r_d_dot"],
         ca.if_else(pr.controlling, h, 0),
+        ca.if_else(pr.controlling, ca.DM.zeros(m), pr.r_sum),
+        ca.if_else(pr.controlling, 0, pr.n_sum),
     )
 
 
@@ -510,6 +540,7 @@ def _status_function(t, x, u, par, P, n: int, specific) -> ca.Function:
         _any([ca.logic_or(P["phi_min"][i] > P["phi_max"][i], P["phi_dot_max"][i] <= 0)
               for i in range(n)]),
         _any([P["phi_dot_min"] < 0, P["manip_min"] < 0, P["damping_max"] < 0]),
+        ca.logic_or(P["probe_window"] < 0, P["probe_window"] >= 1),
     ]
     code = 0
     for k in reversed(range(len(checks))):
