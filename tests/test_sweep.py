@@ -319,3 +319,16 @@ def test_cli_writes_summary_and_plot(tmp_path, project_models):
     assert (out / "e_rmse_vs_sensor.seed.png").stat().st_size > 0
     with open(out / "summary.csv") as f:
         assert len(list(csv.DictReader(f))) == 4
+
+
+def test_fmus_from_another_folder_give_the_same_runs(serial, tmp_path, project_models, fmu_dir):
+    """An installed package's SSDs point where no FMUs are; ``fmu_dir`` names where they are."""
+    import shutil
+
+    elsewhere = tmp_path / "built"
+    elsewhere.mkdir()
+    for fmu in fmu_dir.glob("*.fmu"):
+        shutil.copy2(fmu, elsewhere / fmu.name)
+    res = run_sweep(small_spec(project_models, fmu_dir=elsewhere), tmp_path / "out", workers=0)
+    assert [r["metrics"] for r in res.records] == [r["metrics"] for r in serial.records]
+    assert [r["status"] for r in res.records] == [r["status"] for r in serial.records]

@@ -29,6 +29,10 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--stop-time", type=float, default=None, help="override the spec's stop time, s"
     )
     parser.add_argument(
+        "--fmu-dir", type=Path, default=None, metavar="DIR",
+        help="take the FMUs from DIR by file name (default: where the SSD points)",
+    )
+    parser.add_argument(
         "--plot", default=None, metavar="METRIC", help="write a PNG of METRIC (e.g. e_rmse)"
     )
     parser.add_argument(
@@ -46,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
         spec = sweep.load_spec(args.spec)
         if args.stop_time is not None:
             spec = dataclasses.replace(spec, stop_time=args.stop_time)
+        if args.fmu_dir is not None:
+            spec = dataclasses.replace(spec, fmu_dir=args.fmu_dir)
         if (args.plot is None) != (args.against is None):
             raise ValueError("--plot METRIC and --against PARAM go together")
         if args.plot is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..ssp import ScenarioInfo
 from ..study import digest, sha256, system_inputs
@@ -43,6 +44,7 @@ class RunSpec:
     output: str
     t_control: float
     t_conv: str
+    fmu_dir: str | None = None
 
 
 def plan_runs(spec: SweepSpec) -> list[RunSpec]:
@@ -56,7 +58,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
     from ..master.instances import read_fmu_info
 
     ssd = spec.system_path
-    structure, files, fmus = system_inputs(ssd)
+    structure, files, fmus = system_inputs(ssd, spec.fmu_dir)
     t_control = ScenarioInfo.from_structure(structure).t_control
     base = structure.parameter_values()
     infos = {c.name: read_fmu_info(ssd.parent / c.source) for c in structure.components}
@@ -105,6 +107,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
                 output=spec.output,
                 t_control=t_control,
                 t_conv=spec.t_conv,
+                fmu_dir=None if spec.fmu_dir is None else str(Path(spec.fmu_dir).resolve()),
             )
         )
     ids = [r.run_id for r in runs]

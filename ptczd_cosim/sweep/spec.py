@@ -129,7 +129,10 @@ class SweepSpec:
         run, so sweeping it works. The task's time 0 (start of control, s) is the scenario's
         ``t_control`` (:class:`~ptczd_cosim.ssp.ScenarioInfo`).
     models_dir : path, optional
-        Folder of the scenario files (default: the repository's ``models/``).
+        Folder of the scenario files (default: the package's ``models/``).
+    fmu_dir : path, optional
+        Folder of the FMUs, found there by file name (``ptczd-cosim build`` writes them to
+        ``fmus/``); default: where the SSD's components point.
     name : str
         Label of the study.
     """
@@ -146,6 +149,7 @@ class SweepSpec:
     record: Sequence[str] = ()
     t_conv: str = "controller.t_conv"
     models_dir: str | Path | None = None
+    fmu_dir: str | Path | None = None
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -252,6 +256,7 @@ class SweepSpec:
             "record": list(self.record),
             "metrics": {"t_conv": self.t_conv},
             "models_dir": None if self.models_dir is None else str(self.models_dir),
+            "fmu_dir": None if self.fmu_dir is None else str(self.fmu_dir),
         }
 
 
@@ -267,6 +272,7 @@ _SPEC_KEYS = {
     "record",
     "metrics",
     "models_dir",
+    "fmu_dir",
     "description",
 }
 
@@ -291,9 +297,11 @@ def spec_from_mapping(data: Mapping[str, object], base: str | Path | None = None
     if bad:
         raise ValueError(f"sweep spec [metrics]: unknown keys {bad}; expected t_conv (task time "
                          "0 is the scenario's t_control, read from its SSD)")
-    models_dir = data.get("models_dir")
+    models_dir, fmu_dir = data.get("models_dir"), data.get("fmu_dir")
     if models_dir is not None and base is not None:
         models_dir = Path(base) / str(models_dir)
+    if fmu_dir is not None and base is not None:
+        fmu_dir = Path(base) / str(fmu_dir)
     return SweepSpec(
         scenario=str(data["scenario"]),
         name=str(data.get("name", "")),
@@ -308,6 +316,7 @@ def spec_from_mapping(data: Mapping[str, object], base: str | Path | None = None
         record=tuple(data.get("record") or ()),
         t_conv=str(metrics.get("t_conv", "controller.t_conv")),
         models_dir=models_dir,
+        fmu_dir=fmu_dir,
     )
 
 

@@ -8,6 +8,7 @@ import time
 import traceback
 from collections import OrderedDict
 from collections.abc import Mapping
+from pathlib import Path
 
 from ..errors import PtczdError
 from .runs import RunSpec
@@ -29,14 +30,24 @@ class SystemCache:
         self.size = int(size)
         self._systems: OrderedDict[tuple, object] = OrderedDict()
 
-    def get(self, system: str, fmu_key: str, record: tuple[str, ...]):
+    def get(self, system: str, fmu_key: str, record: tuple[str, ...],
+            fmu_dir: str | None = None):
+        """The loaded system of ``system`` (an SSD path), its FMUs from ``fmu_dir`` by file
+        name when given (:func:`ptczd_cosim.study.with_fmus_from`)."""
         from ..master.simulation import Master
+        from ..ssp import read_ssd
+        from ..study import with_fmus_from
 
         key = (system, fmu_key, record)
         if key in self._systems:
             self._systems.move_to_end(key)
             return self._systems[key]
-        loaded = Master(system, record=record).__enter__()
+        source: object = system
+        base = Path(system).parent
+        if fmu_dir is not None:
+            source = with_fmus_from(read_ssd(system), base, fmu_dir)
+        loaded = Master(source, base=base if fmu_dir is not None else None,
+                        record=record).__enter__()
         self._systems[key] = loaded
         while len(self._systems) > self.size:
             _, old = self._systems.popitem(last=False)
@@ -75,7 +86,7 @@ def execute_run(run: RunSpec, cache: SystemCache) -> dict[str, object]:
         "worker_runs": 0,
     }
     try:
-        loaded = cache.get(run.system, run.fmu_key, run.record)
+        loaded = cache.get(run.system, run.fmu_key, run.record, run.fmu_dir)
         result = loaded.run(run.parameters, run.stop_time)
         out["worker_runs"] = loaded.runs
         if run.output == "npz":
