@@ -48,8 +48,16 @@ from .study import (
 __all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP", "record_names"]
 
 T_CONV_SWEEP = (0.5, 1.0, 2.0, 5.0)
-METHODS = ("ours", "oznd", "akf")
-_SYSTEM = {"ours": "cdr_lissajous", "oznd": "cdr_lissajous_oznd", "akf": "cdr_lissajous_akf"}
+#: Table I's rows: ours (J_A(0) probed with the tip averaged over the end of each hold, as the
+#: scenarios configure every method), ours with the paper's single-sample probe (the PTCZD
+#: controller exactly as Sec. III-D describes it), the two baselines
+METHODS = ("ours", "ours-paper-probe", "oznd", "akf")
+_SYSTEM = {"ours": "cdr_lissajous", "ours-paper-probe": "cdr_lissajous",
+           "oznd": "cdr_lissajous_oznd", "akf": "cdr_lissajous_akf"}
+#: what a Table I row sets on top of its system
+_METHOD_OVERRIDES: Mapping[str, Mapping[str, float]] = {
+    "ours-paper-probe": {"controller.probe_window": 0.0},
+}
 
 
 @dataclass(frozen=True)
@@ -100,11 +108,13 @@ def paper_runs(seeds: int = 5, stop_time: float | None = None,
                              {"method": "ours", "noise": "free"}))
     for method in METHODS:
         name = _SYSTEM[method]
-        runs.append(PaperRun(f"table1-{method}-free", name, {}, 1.0, True, "table1",
+        own = dict(_METHOD_OVERRIDES.get(method, {}))
+        runs.append(PaperRun(f"table1-{method}-free", name, own, 1.0, True, "table1",
                              {"method": method, "noise": "free", "seed": 0}))
         for seed in range(1, seeds + 1):
             runs.append(PaperRun(f"table1-{method}-noisy-s{seed}", name,
-                                 noise_parameters(seed=seed), 1.0, seed == 1, "table1",
+                                 {**own, **noise_parameters(seed=seed)}, 1.0, seed == 1,
+                                 "table1",
                                  {"method": method, "noise": "noisy", "seed": seed}))
     for t_c in T_CONV_SWEEP:
         # nu_s >= 1/t_c (Sec. III-D); below 1 1/s the estimator of eq. (15) is too slow for
@@ -244,15 +254,21 @@ def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object
 #: Table I of Tan, Yu and Huang (steady-state tracking error of the CDR task), m
 PAPER_TABLE1 = {("akf", "free"): (1.2e-3, 2.4e-3), ("akf", "noisy"): (4.8e-3, 4.9e-3),
                 ("oznd", "free"): (1.5e-3, 4.4e-3), ("oznd", "noisy"): (2.3e-3, 5.0e-3),
-                ("ours", "free"): (1.0e-4, 5.1e-4), ("ours", "noisy"): (5.0e-4, 8.5e-4)}
+                ("ours", "free"): (1.0e-4, 5.1e-4), ("ours", "noisy"): (5.0e-4, 8.5e-4),
+                ("ours-paper-probe", "free"): (1.0e-4, 5.1e-4),
+                ("ours-paper-probe", "noisy"): (5.0e-4, 8.5e-4)}
 
 
 def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
               fmu_dir: str | Path = "fmus", seeds: int = 5, figures: bool = True,
-              stop_time: float | None = None, progress: bool = True) -> list[RunOutcome]:
+              stop_time: float | None = None, progress: bool = True,
+              monte_carlo: bool = True, mc_samples: int | None = None,
+              mc_isolation_samples: int | None = None, workers: int = 2) -> list[RunOutcome]:
     """Run the whole study into ``out_dir`` (see the module docstring); returns every run's
     outcome. FMUs missing from ``fmu_dir`` are built first, and the runs take their FMUs from
-    there (whatever folder the SSDs' sources name)."""
+    there (whatever folder the SSDs' sources name). With ``monte_carlo`` the noise sweeps of
+    :mod:`ptczd_cosim.montecarlo` run too (``mc_samples`` / ``mc_isolation_samples`` seeds
+    instead of the specs' 200 / 40; ``workers`` processes), into ``DIR/montecarlo.csv``."""
     from .fmu.build import ensure_fmu
     from .ssp import read_ssd
 
@@ -302,6 +318,18 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     conv = [o for o in outcomes if o.group in ("scenario", "sweep")]
     _write_csv(out / "convergence.csv", ["scenario", "t_c", "t_conv"],
                [[o.key, o.t_conv_design, o.t_conv] for o in conv])
+    mc_rows = []
+    if monte_carlo:
+        from .montecarlo import ISOLATION_SAMPLES, run_monte_carlo
+
+        mc_rows = run_monte_carlo(
+            out, models_dir, fmu_dir, samples=mc_samples,
+            isolation_samples=ISOLATION_SAMPLES if mc_isolation_samples is None
+            else mc_isolation_samples, stop_time=stop_time, workers=workers, progress=progress)
+        table = [r.csv_row() for r in mc_rows]
+        _write_csv(out / "montecarlo.csv", list(table[0]),
+                   [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
+                    for row in table])
     figs: dict[str, list[str]] = {}
     if figures:
         from . import plotting
@@ -309,12 +337,14 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         figs = plotting.paper_figures(out, outcomes, {
             o.scenario: ScenarioInfo.from_ssd(models_dir / f"{o.scenario}.ssd")
             for o in outcomes})
-    _write_report(out, outcomes, t1, conv, figs, wall, models_dir, fmu_dir, seeds)
+        if mc_rows:
+            figs["montecarlo"] = plotting.monte_carlo_figure(out, mc_rows)
+    _write_report(out, outcomes, t1, conv, figs, wall, models_dir, fmu_dir, seeds, mc_rows)
     return outcomes
 
 
 def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, fmu_dir: Path,
-                  seeds: int) -> None:
+                  seeds: int, mc_rows=()) -> None:
     import casadi
     import fmpy
 
@@ -343,6 +373,8 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, f
                      f"{_fmt(r['e_max_m'])}{spread_m} | {pr:.1e} | {pm:.1e} | "
                      f"{r['runs']} ({r['failed']}) |")
     failed = [o for o in outcomes if o.status != "completed"]
+    if mc_rows:
+        lines += _monte_carlo_lines(mc_rows)
     lines += ["", "## Convergence time against t_c", "",
               "Measured t_conv: the first task time after which ||e|| stays below "
               "1e-3 ||e(0)|| to the end of the run.", "",
@@ -406,6 +438,39 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, f
                   ".md")
 
 
+def _monte_carlo_lines(rows) -> list[str]:
+    """The report's section on the controller under noise (:mod:`ptczd_cosim.montecarlo`)."""
+    from .montecarlo import QUANTILES
+
+    qs = " / ".join(f"q{q:g}" for q in QUANTILES)
+    lines = ["", "## Under measurement noise: Monte Carlo over seeds", "",
+             "The CDR Lissajous task over many noise seeds (`models/sweeps/"
+             "cdr_noise_table1.toml`, `cdr_noise_10um_exact.toml`; every run's metrics in "
+             "`montecarlo/`, the table in `montecarlo.csv`, histograms in "
+             "`figures/montecarlo-e-max.png`). `ours`: J_A(0) probed with the tip position "
+             "averaged over the last 20 % of each hold (`probe_window = 0.2`); "
+             "`ours-paper-probe`: the single sample at the end of the hold (Sec. III-D). "
+             "Steady state: task time >= t_c = 1 s.", "",
+             f"| sweep | variant | completed / runs | e_RMSE {qs} (m) | e_max {qs} (m) | "
+             "max e_max / e_RMSE | e_max <= bound |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        within = (f"{r.within} / {r.completed} (<= {r.bound:g} m)" if math.isfinite(r.bound)
+                  else "")
+        lines.append(f"| {r.sweep} | {r.variant} | {r.completed} / {r.runs} | "
+                     + " / ".join(_fmt(v) for v in r.e_rmse_q) + " | "
+                     + " / ".join(_fmt(v) for v in r.e_max_q) + f" | {r.max_ratio:.2f} | "
+                     f"{within} |")
+    iso = [r for r in rows if r.variant not in ("ours", "ours-paper-probe")]
+    if iso:
+        lines += ["", "Isolation runs (Table I noise, single-sample probe, each removing one "
+                  "path of the noise into a blow-up):", ""]
+        lines += [f"- `{r.variant}` ({r.label}): {r.completed} of {r.runs} completed, "
+                  f"{r.within} with e_max <= {r.bound:g} m, largest e_max "
+                  f"{_fmt(r.e_max_q[-1])}, largest e_max / e_RMSE {r.max_ratio:.2f}."
+                  for r in iso]
+    return lines
+
+
 # ------------------------------------------------------------------------------ CLI
 def register(parser) -> None:
     parser.add_argument("--out", required=True, help="folder for the report, tables, figures")
@@ -416,6 +481,13 @@ def register(parser) -> None:
     parser.add_argument("--stop-time", type=float, default=None,
                         help="shorten every run to this end time, s (for a quick look)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
+    parser.add_argument("--no-monte-carlo", action="store_true",
+                        help="skip the 200-seed noise sweeps (models/sweeps/cdr_noise_*.toml)")
+    parser.add_argument("--mc-samples", type=int, default=None, metavar="N",
+                        help="seeds of each Monte Carlo sweep (default: the specs' 200, 40 for the "
+                        "isolation runs)")
+    parser.add_argument("--workers", type=int, default=2, metavar="N",
+                        help="processes of the Monte Carlo sweeps (0: this process; default 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -431,7 +503,9 @@ def run(args) -> int:
         return 2
     try:
         outcomes = run_paper(args.out, models, args.fmu_dir, args.seeds,
-                             not args.no_figures, args.stop_time, not args.no_progress)
+                             not args.no_figures, args.stop_time, not args.no_progress,
+                             monte_carlo=not args.no_monte_carlo, mc_samples=args.mc_samples,
+                             mc_isolation_samples=args.mc_samples, workers=args.workers)
     except (SimulationError, ValueError) as exc:
         print(f"paper: {exc}", file=sys.stderr)
         return 1

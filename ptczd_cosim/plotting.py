@@ -13,7 +13,8 @@ from .metrics import error_norm, jacobian_error
 if TYPE_CHECKING:  # pragma: no cover
     from .results import SimulationResult
 
-__all__ = ["plot_result", "paper_figures"]
+__all__ = ["plot_result", "paper_figures",
+    "monte_carlo_figure"]
 
 
 def plot_result(
@@ -264,3 +265,32 @@ def paper_figures(out, outcomes, scenarios) -> dict[str, list[str]]:
     if sw:
         figs["t_c sweep"] = sw
     return figs
+
+
+def monte_carlo_figure(out, rows) -> list[str]:
+    """Histograms of every run's steady-state e_max in the Monte Carlo sweeps
+    (:func:`ptczd_cosim.montecarlo.run_monte_carlo`), one panel per sweep, the controller
+    variants overlaid, the sweep's e_max bound dashed; written to ``out/figures/``."""
+    import numpy as np
+
+    plt = _pyplot()
+    sweeps = list(dict.fromkeys(r.sweep for r in rows if r.variant in ("ours",
+                                                                        "ours-paper-probe")))
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(5.5 * len(sweeps), 3.6), squeeze=False)
+    for ax, sweep in zip(axes[0], sweeps, strict=True):
+        sel = [r for r in rows if r.sweep == sweep and r.variant in ("ours", "ours-paper-probe")]
+        vals = np.concatenate([r.e_max_runs for r in sel if r.e_max_runs] or [np.ones(1)])
+        lo, hi = np.log10(vals.min()) - 0.1, np.log10(max(vals.max(), sel[0].bound)) + 0.1
+        bins = np.logspace(lo, hi, 40)
+        for r in sel:
+            if r.e_max_runs:
+                ax.hist(r.e_max_runs, bins=bins, alpha=0.6,
+                        label=f"{r.variant} ({r.completed}/{r.runs} completed)")
+        ax.axvline(sel[0].bound, color="k", ls="--", lw=1, label=f"bound {sel[0].bound:g} m")
+        ax.set_xscale("log")
+        ax.set_xlabel("steady-state e_max (m)")
+        ax.set_ylabel("runs")
+        ax.set_title(sel[0].label, fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, f"{out}/figures", "montecarlo-e-max")

@@ -86,6 +86,11 @@ CTR_SCALE = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1)
 #: 0.86 s of t_c = 1 s).
 CTR_POINT_PHI_DOT_MIN = 1.0
 PROBE_SETTLE = 0.1  #: the 30 Hz motor loops settle a probe to 2 % in ~90 ms, s
+#: fraction of each probing hold over which the controller averages the tip position (the last
+#: 20 ms of a 0.1 s hold, 20 samples at 1 kHz): under the Table I noise (0.1 mm) a single sample
+#: makes each column of J_A(0) wrong by 10-30 %, which later drives J_A towards singularity
+#: (``ptczd_cosim.controllers.interface``); every method gets the same probe
+PROBE_WINDOW = 0.2
 #: the paper's PTCZD parameter (Sec. IV-A-1)
 P_PAPER = 0.9
 
@@ -179,6 +184,7 @@ def _controller_parameters(method: str, t_conv: float, phi0, probe, h_ctrl: floa
     out.update(_vector("controller", "phi0", phi0))
     out.update(_vector("controller", "probe_delta", np.broadcast_to(probe, (6,))))
     out["controller.probe_settle"] = probe_settle
+    out["controller.probe_window"] = PROBE_WINDOW
     out["controller.actuator_feedback"] = 1.0
     return out
 

@@ -22,7 +22,8 @@ STOP = 4.3
 def study(tmp_path_factory, project_models, fmu_dir):
     out = tmp_path_factory.mktemp("paper")
     outcomes = paper.run_paper(out, project_models, fmu_dir, seeds=2, figures=True,
-                               stop_time=STOP, progress=False)
+                               stop_time=STOP, progress=False, mc_samples=2,
+                               mc_isolation_samples=1, workers=0)
     return out, {o.key: o for o in outcomes}
 
 
@@ -53,7 +54,7 @@ def test_report_numbers_come_from_result_files(study):
     with open(out / "table1.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert {(r["method"], r["noise"]) for r in rows} == {
-        (m, n) for m in ("ours", "oznd", "akf") for n in ("free", "noisy")}
+        (m, n) for m in ("ours", "ours-paper-probe", "oznd", "akf") for n in ("free", "noisy")}
     for r in rows:
         sel = [json.loads((out / "runs" / f"{k}.json").read_text())
                for k in runs if k.startswith(f"table1-{r['method']}-{r['noise']}")]
@@ -92,3 +93,26 @@ def test_reused_signals_are_the_recorded_ones(study):
     d = np.load(out / "runs" / runs["cdr_lissajous"].signals)
     assert set(d.files) == {"time", *paper.record_names()}
     assert d["time"][-1] == pytest.approx(STOP, abs=1e-12)  # exact grid t_k = k h
+
+
+def test_monte_carlo_table_and_report(study):
+    """Every sweep and variant of the Monte Carlo has a row whose numbers are the sweep's own
+    summary (a second path to the same numbers), and the report prints them."""
+    from ptczd_cosim import montecarlo
+
+    out, _ = study
+    with open(out / "montecarlo.csv") as f:
+        rows = list(csv.DictReader(f))
+    want = [(s, v) for s, _, _ in montecarlo.SWEEPS for v in montecarlo.VARIANTS]
+    want += [("cdr_noise_table1", v) for v in montecarlo.ISOLATION]
+    assert [(r["sweep"], r["variant"]) for r in rows] == want
+    for r in rows:
+        with open(out / "montecarlo" / f"{r['sweep']}-{r['variant']}" / "summary.csv") as f:
+            runs = list(csv.DictReader(f))
+        done = [float(x["e_max"]) for x in runs if x["status"] == "completed" and x["e_max"]]
+        assert int(r["runs"]) == len(runs) and int(r["completed"]) == len(done)
+        if done:
+            assert float(r["e_max_q1_m"]) == pytest.approx(max(done), rel=1e-6)  # %.6e
+    report = (out / "report.md").read_text()
+    assert "## Under measurement noise: Monte Carlo over seeds" in report
+    assert (out / "figures" / "montecarlo-e-max.png").exists()

@@ -48,6 +48,38 @@ Phases
       the step, ``phi_ddot`` its backward difference, ``J_A``, ``e = r_d - r_a`` (eq. 16),
       ``epsilon = r_a_dot - J_A phi_dot`` (eq. 12), ``phase`` and ``nu_c``.
 
+Under measurement noise
+-----------------------
+What carries tip-position noise into bursts and divergence, found by one run per suspected
+path (the CDR Lissajous task at the Table I noise: 0.1 mm white noise of time-varying level,
+rates through the 30 rad/s differentiators; 40 seeds each, ``ptczd_cosim.montecarlo``, whose
+numbers the paper job's report.md prints):
+
+* **The probe (the cause).** A single-sample probe of a 0.1 mm tendon increment under 0.1 mm
+  noise makes each column of J_A(0) wrong by 10-30 % (||J_A(0) - J||_F / ||J||_F about 0.35).
+  The estimator corrects J_A only along the directions the task excites (the update of
+  eq. 15 is rank one, along ``phi_dot``, which the IK keeps in the row space of J_A); the
+  stale error elsewhere lets the smallest singular value of J_A fall (2.4 to 0.03 within
+  0.2 s on one seed, the true Jacobian's stays near 3.7), ``pinv(J_A)`` then multiplies the
+  IK rate seventy-fold and the tip bursts by millimetres. Probing with a ten times larger
+  increment, or averaging the tip over the end of each hold (``probe_window``), removes the
+  bursts on every seed with the estimator of eq. (15) unchanged.
+* **The estimator carries it, the IK does not.** With the estimator frozen at J_A(0) no run
+  bursts (e_max below 2.1 e_RMSE), but the stale J_A(0) leaves a floor of about 0.7 mm: the
+  IK's activation, whose slope grows as ``|e|^(2p-2)`` near 0, turns the noise into a
+  bounded wobble, not into bursts.
+* **The pinv(phi_dot) guard** at about 10 % of the task's peak rate barely changes the tail:
+  the task's rates rarely come near zero.
+* **The differentiators mitigate, they do not cause**: with the plant's exact rates and the
+  same 0.1 mm position noise every seed diverges with the single-sample probe (and most with
+  the averaged one): the IK passes the noise of e into ``phi_dot``, whose unfiltered changes
+  the sampled eq. (15) amplifies. The 30 rad/s filters, applied alike to tip and encoder
+  rates, keep that out of the estimator. (A sampled-data form of the estimator that decays the
+  a-priori error along the current ``phi_dot``, a non-expansive projection, survives that case
+  on all seeds but loses a factor 17 of noise-free accuracy; it is not the default.)
+* The backward difference ``phi_ddot`` of the command rate is not on this path: the scenarios
+  feed the estimator the measured actuator rates (``actuator_feedback = 1``).
+
 Guards (named parameters; with the defaults none is active in the paper's scenarios, so the
 paper's behaviour is recovered):
 
