@@ -79,3 +79,18 @@ def project_models(fmu_dir) -> Path:
     for name in sorted(names):
         ensure_fmu(name, fmu_dir)
     return models
+
+
+def _checkout_files() -> set[Path]:
+    return {p for d in ("fmus", "models") for p in (REPO / d).rglob("*") if p.is_file()}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def checkout_stays_untouched():
+    """The suite adds no file to the checkout's ``fmus/`` or ``models/``: a test that builds or
+    writes there (instead of ``fmu_dir``, ``project_models`` or ``tmp_path``) fails the
+    session."""
+    before = _checkout_files()
+    yield
+    added = sorted(str(p.relative_to(REPO)) for p in _checkout_files() - before)
+    assert not added, f"the test suite wrote into the checkout: {added}"

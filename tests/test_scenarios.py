@@ -68,8 +68,8 @@ def test_one_scenario_builds_only_its_own_robot(monkeypatch):
     assert set(built) == {"ctr"}
 
 
-def test_command_line_writes_the_named_models(tmp_path):
-    assert scenarios.main(["--models", str(tmp_path), "--fmu-dir", str(REPO / "fmus"),
+def test_command_line_writes_the_named_models(tmp_path, fmu_dir):
+    assert scenarios.main(["--models", str(tmp_path), "--fmu-dir", str(fmu_dir),
                            "ctr_point"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ctr_point.ssd", "ctr_point.ssv"]
     assert (tmp_path / "ctr_point.ssd").read_bytes() == (REPO / "models" /

@@ -27,8 +27,8 @@ def test_models_dir_holds_every_scenario_and_the_sweep_specs():
         model_path("nope")
 
 
-def test_identity_follows_the_inputs():
-    _, files, fmus = system_inputs(model_path("cdr_lissajous"))
+def test_identity_follows_the_inputs(project_models):
+    _, files, fmus = system_inputs(project_models / "cdr_lissajous.ssd")
     assert set(files) == {"cdr_lissajous.ssd", "cdr_lissajous.ssv"}
     assert set(fmus) >= {"controller", "plant", "reference", "sensor"}
     a = digest({"files": files, "fmus": fmus, "p": repr(0.9)})
@@ -84,12 +84,12 @@ def test_metrics_of_a_result_are_the_tracking_metrics():
     assert math.isnan(m.jacobian_error_median) and m.phases == {}
 
 
-def test_fmus_can_come_from_another_folder(tmp_path):
+def test_fmus_can_come_from_another_folder(tmp_path, project_models):
     """Installed scenario files point at ../fmus beside themselves; the studies take the FMUs
     from the folder they were built into, with the same identity when they are the same."""
     import shutil
 
-    ssd = model_path("ctr_point")
+    ssd = project_models / "ctr_point.ssd"
     structure, files, fmus = system_inputs(ssd)
     for c in structure.components:
         shutil.copy(c.source, tmp_path / Path(c.source).name)
