@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -48,16 +49,6 @@ from .study import (
 __all__ = ["PaperRun", "paper_runs", "run_paper", "RunOutcome", "T_CONV_SWEEP", "record_names"]
 
 T_CONV_SWEEP = (0.5, 1.0, 2.0, 5.0)
-#: Table I's rows: ours (J_A(0) probed with the tip averaged over the end of each hold, as the
-#: scenarios configure every method), ours with the paper's single-sample probe (the PTCZD
-#: controller exactly as Sec. III-D describes it), the two baselines
-METHODS = ("ours", "ours-paper-probe", "oznd", "akf")
-_SYSTEM = {"ours": "cdr_lissajous", "ours-paper-probe": "cdr_lissajous",
-           "oznd": "cdr_lissajous_oznd", "akf": "cdr_lissajous_akf"}
-#: what a Table I row sets on top of its system
-_METHOD_OVERRIDES: Mapping[str, Mapping[str, float]] = {
-    "ours-paper-probe": {"controller.probe_window": 0.0},
-}
 
 
 @dataclass(frozen=True)
@@ -91,31 +82,36 @@ class PaperRun:
     labels: Mapping[str, object] = field(default_factory=dict)
 
 
-def paper_runs(seeds: int = 5, stop_time: float | None = None,
-               models: str | Path | None = None) -> list[PaperRun]:
-    """Every run of the study (``stop_time`` shortens all of them, for tests); the scenarios'
-    t_c are read from their SSDs in ``models`` (default :func:`~ptczd_cosim.study.models_dir`).
+def paper_runs(stop_time: float | None = None, models: str | Path | None = None,
+               table1_gains: Mapping[tuple[str, str], Mapping[str, float]] | None = None,
+               noisy_seed: float = 1.0) -> list[PaperRun]:
+    """Every single run of the study (``stop_time`` shortens all of them, for tests); the
+    scenarios' t_c are read from their SSDs in ``models`` (default
+    :func:`~ptczd_cosim.study.models_dir`). Table I's statistics come from the sweeps of
+    :mod:`ptczd_cosim.table1`; here each method runs once noise-free and once with the noise
+    seed ``noisy_seed``, with its chosen gains (``table1_gains[(method, noise)]``; default the
+    SSD's), for the figures and the Jacobian table.
     """
     from .scenarios import PAPER_SCENARIOS, ROBUSTNESS_SCENARIOS, noise_parameters
+    from .table1 import load_table1
 
-    if not (isinstance(seeds, int) and seeds >= 1):
-        raise ValueError(f"seeds = {seeds!r}; expected an integer >= 1")
     folder = models_dir() if models is None else Path(models)
+    gains = dict(table1_gains or {})
+    methods = load_table1(folder / "table1.toml").methods
     runs = []
     for name in (*PAPER_SCENARIOS, *ROBUSTNESS_SCENARIOS):
         info = ScenarioInfo.from_ssd(folder / f"{name}.ssd")
         runs.append(PaperRun(name, name, {}, info.t_conv, True, "scenario",
                              {"method": "ours", "noise": "free"}))
-    for method in METHODS:
-        name = _SYSTEM[method]
-        own = dict(_METHOD_OVERRIDES.get(method, {}))
-        runs.append(PaperRun(f"table1-{method}-free", name, own, 1.0, True, "table1",
+    for spec in methods:
+        method, name, own = spec.name, spec.system, dict(spec.fixed)
+        runs.append(PaperRun(f"table1-{method}-free", name,
+                             {**own, **gains.get((method, "free"), {})}, 1.0, True, "table1",
                              {"method": method, "noise": "free", "seed": 0}))
-        for seed in range(1, seeds + 1):
-            runs.append(PaperRun(f"table1-{method}-noisy-s{seed}", name,
-                                 {**own, **noise_parameters(seed=seed)}, 1.0, seed == 1,
-                                 "table1",
-                                 {"method": method, "noise": "noisy", "seed": seed}))
+        runs.append(PaperRun(f"table1-{method}-noisy-s1", name,
+                             {**own, **noise_parameters(seed=1), "sensor.seed": noisy_seed,
+                              **gains.get((method, "noisy"), {})}, 1.0, True, "table1",
+                             {"method": method, "noise": "noisy", "seed": noisy_seed}))
     for t_c in T_CONV_SWEEP:
         # nu_s >= 1/t_c (Sec. III-D); below 1 1/s the estimator of eq. (15) is too slow for
         # the motor loops' accelerations and diverges (seen at t_c = 2 and 5 s with 1/t_c)
@@ -220,27 +216,6 @@ def _fmt(v: float) -> str:
     return "n/a" if not math.isfinite(v) else f"{v:.2e}"
 
 
-def _table1(outcomes: Sequence[RunOutcome]) -> list[dict[str, object]]:
-    rows = []
-    for method in METHODS:
-        for noise in ("free", "noisy"):
-            sel = [o for o in outcomes if o.group == "table1" and o.labels["method"] == method
-                   and o.labels["noise"] == noise]
-            r = np.array([o.e_rmse for o in sel], float)
-            mx = np.array([o.e_max for o in sel], float)
-            ok = np.isfinite(r)
-            rows.append({
-                "method": method, "noise": noise,
-                "e_rmse_m": float(np.mean(r[ok])) if ok.any() else float("nan"),
-                "e_max_m": float(np.mean(mx[ok])) if ok.any() else float("nan"),
-                "e_rmse_std_m": float(np.std(r[ok])) if ok.sum() > 1 else 0.0,
-                "e_max_std_m": float(np.std(mx[ok])) if ok.sum() > 1 else 0.0,
-                "runs": len(sel), "failed": int((~ok).sum()),
-                "keys": [o.key for o in sel],
-            })
-    return rows
-
-
 def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
     def write(tmp: str) -> None:
         with open(tmp, "w", newline="") as fh:
@@ -260,27 +235,42 @@ PAPER_TABLE1 = {("akf", "free"): (1.2e-3, 2.4e-3), ("akf", "noisy"): (4.8e-3, 4.
 
 
 def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
-              fmu_dir: str | Path = "fmus", seeds: int = 5, figures: bool = True,
+              fmu_dir: str | Path = "fmus", seeds: int | None = None, figures: bool = True,
               stop_time: float | None = None, progress: bool = True,
               monte_carlo: bool = True, mc_samples: int | None = None,
-              mc_isolation_samples: int | None = None, workers: int = 2) -> list[RunOutcome]:
-    """Run the whole study into ``out_dir`` (see the module docstring); returns every run's
-    outcome. FMUs missing from ``fmu_dir`` are built first, and the runs take their FMUs from
-    there (whatever folder the SSDs' sources name). With ``monte_carlo`` the noise sweeps of
-    :mod:`ptczd_cosim.montecarlo` run too (``mc_samples`` / ``mc_isolation_samples`` seeds
-    instead of the specs' 200 / 40; ``workers`` processes), into ``DIR/montecarlo.csv``."""
+              mc_isolation_samples: int | None = None, workers: int = 2,
+              calibration_seeds: int | None = None) -> list[RunOutcome]:
+    """Run the whole study into ``out_dir`` (see the module docstring); returns every single
+    run's outcome.
+
+    FMUs missing from ``fmu_dir`` are built first, and the runs take their FMUs from there
+    (whatever folder the SSDs' sources name). Table I (:func:`ptczd_cosim.table1.run_table1`)
+    tunes every method on its calibration seeds and reports it on ``seeds`` seeds (default:
+    ``models/table1.toml``'s; ``calibration_seeds`` likewise). With ``monte_carlo`` the noise
+    sweeps of :mod:`ptczd_cosim.montecarlo` run too (``mc_samples`` / ``mc_isolation_samples``
+    seeds instead of the specs' 200 / 40). ``workers`` processes run the independent runs in
+    parallel (0 or 1: one after another in this process; the results are the same bit for bit).
+    """
     from .fmu.build import ensure_fmu
     from .ssp import read_ssd
+    from .study import models_dir as package_models
+    from .table1 import load_table1, replace_seeds, run_table1
 
+    if seeds is not None and not (isinstance(seeds, int) and seeds >= 1):
+        raise ValueError(f"seeds = {seeds!r}; expected an integer >= 1")
+    if not (isinstance(workers, int) and workers >= 0):
+        raise ValueError(f"workers = {workers!r}; expected an integer >= 0")
     out = Path(out_dir)
     store = RunStore(out / "runs", id_field="input_hash", npz_field="signals")
-    from .study import models_dir as package_models
-
     models_dir = package_models() if models_dir is None else Path(models_dir)
     fmu_dir = Path(fmu_dir)
-    runs = paper_runs(seeds, stop_time, models_dir)
-    needed = sorted({Path(c.source).stem for r in runs
-                     for c in read_ssd(models_dir / f"{r.scenario}.ssd").components})
+    t1_spec = load_table1(models_dir / "table1.toml")
+    t1_spec = replace_seeds(t1_spec, calibration_seeds or t1_spec.calibration[0],
+                            seeds or t1_spec.reported[0])
+    systems = {*(m.system for m in t1_spec.methods), *(r.scenario for r in paper_runs(
+        stop_time, models_dir))}
+    needed = sorted({Path(c.source).stem for name in systems
+                     for c in read_ssd(models_dir / f"{name}.ssd").components})
     fmu_bar = None
     if progress:
         from tqdm import tqdm
@@ -291,30 +281,18 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
             fmu_bar.set_postfix_str(name)
         ensure_fmu(name, fmu_dir)
     t_start = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(runs), desc="paper runs", unit="run")
-    outcomes = []
-    try:
-        for run in runs:
-            outcomes.append(_execute(run, models_dir, fmu_dir, store))
-            if bar is not None:
-                bar.set_postfix_str(run.key)
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+    table1 = run_table1(out, models_dir, fmu_dir, t1_spec, stop_time=stop_time,
+                        workers=workers, progress=progress)
+    gains = {(m.name, n): {**m.fixed, **table1.best[(m.name, n)]}
+             for m in t1_spec.methods for n in ("free", "noisy")}
+    runs = paper_runs(stop_time, models_dir, gains, table1.seeds[0])
+    outcomes = _execute_all(runs, models_dir, fmu_dir, store, workers, progress)
     wall = time.perf_counter() - t_start
 
     cols = ["key", "scenario", "group", "status", "t_conv_design", "e0", "e_rmse", "e_max",
             "t_conv", "jacobian_error_median", "wall_seconds", "reused", "input_hash"]
     _write_csv(out / "runs.csv", cols, [[getattr(o, c) for c in cols] for o in outcomes])
-    t1 = _table1(outcomes)
-    _write_csv(out / "table1.csv", ["method", "noise", "e_rmse_m", "e_max_m"],
-               [[r["method"], r["noise"], f"{r['e_rmse_m']:.6e}", f"{r['e_max_m']:.6e}"]
-                for r in t1])
+    _write_table1(out, table1)
     conv = [o for o in outcomes if o.group in ("scenario", "sweep")]
     _write_csv(out / "convergence.csv", ["scenario", "t_c", "t_conv"],
                [[o.key, o.t_conv_design, o.t_conv] for o in conv])
@@ -330,6 +308,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         _write_csv(out / "montecarlo.csv", list(table[0]),
                    [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
                     for row in table])
+    total = time.perf_counter() - t_start
     figs: dict[str, list[str]] = {}
     if figures:
         from . import plotting
@@ -337,41 +316,96 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         figs = plotting.paper_figures(out, outcomes, {
             o.scenario: ScenarioInfo.from_ssd(models_dir / f"{o.scenario}.ssd")
             for o in outcomes})
+        figs["table1"] = plotting.table1_figures(out, table1)
         if mc_rows:
             figs["montecarlo"] = plotting.monte_carlo_figure(out, mc_rows)
-    _write_report(out, outcomes, t1, conv, figs, wall, models_dir, fmu_dir, seeds, mc_rows)
+    _write_report(out, outcomes, table1, conv, figs, (wall, total), models_dir, fmu_dir,
+                  mc_rows, workers)
     return outcomes
 
 
-def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, fmu_dir: Path,
-                  seeds: int, mc_rows=()) -> None:
+def _execute_one(args) -> RunOutcome:
+    return _execute(*args)
+
+
+def _execute_all(runs: Sequence[PaperRun], models_dir: Path, fmu_dir: Path, store: RunStore,
+                 workers: int, progress: bool) -> list[RunOutcome]:
+    """Every run, in ``workers`` processes (spawned: no state of this process is inherited)
+    when more than one, else here; outcomes in the order of ``runs``."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(runs), desc="paper runs", unit="run")
+    jobs = [(run, models_dir, fmu_dir, store) for run in runs]
+    try:
+        if workers > 1 and len(runs) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")
+                                     ) as pool:
+                outcomes = []
+                for o in pool.map(_execute_one, jobs):
+                    outcomes.append(o)
+                    if bar is not None:
+                        bar.set_postfix_str(o.key)
+                        bar.update(1)
+                return outcomes
+        outcomes = []
+        for job in jobs:
+            outcomes.append(_execute_one(job))
+            if bar is not None:
+                bar.set_postfix_str(job[0].key)
+                bar.update(1)
+        return outcomes
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _write_table1(out: Path, table1) -> None:
+    """``table1.csv`` (one row per method and noise case) and ``tuning.csv`` (every tuning
+    run with its gains)."""
+    cols = ["method", "noise", "n_runs", "n_failed", "e_rmse_m", "e_max_m", "e_rmse_median_m",
+            "e_max_median_m", "e_rmse_iqr_m", "wilcoxon_p", "gains"]
+
+    def num(v):
+        return "" if isinstance(v, float) and math.isnan(v) else (
+            f"{v:.6e}" if isinstance(v, float) else v)
+
+    _write_csv(out / "table1.csv", cols, [
+        [num(r[c]) if c != "gains" else json.dumps(r["gains"], sort_keys=True) for c in cols]
+        for r in table1.rows])
+    gain_cols = sorted({k for r in table1.tuning for k in r
+                        if k not in ("method", "noise", "setting", "seed", "status", "e_rmse_m",
+                                     "e_max_m")})
+    tcols = ["method", "noise", "setting", "seed", "status", "e_rmse_m", "e_max_m", *gain_cols]
+    _write_csv(out / "tuning.csv", tcols,
+               [[num(r.get(c, "")) for c in tcols] for r in table1.tuning])
+
+
+def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Path,
+                  fmu_dir: Path, mc_rows=(), workers: int = 1) -> None:
     import casadi
     import fmpy
 
     from .fmu.build import MANIFEST
 
+    wall, total = walls
+    run_sum = sum(o.wall_seconds for o in outcomes if not o.reused)
     lines = ["# ptczd-cosim: the paper's studies", "",
              "Reproduction of Section IV of Tan, Yu and Huang, *Predefined-Time Convergent Motion "
              "Control for Heterogeneous Continuum Robots*, as FMI 2.0 co-simulations of the "
              "project's FMUs (SSP systems in `models/`). Every number below is read from the "
-             "result files in `runs/` (`runs.csv` lists them all).", "",
+             "result files (`runs/`, `tuning/`, `table1/`, `montecarlo/`; `runs.csv`, "
+             "`tuning.csv`, `table1.csv`, `montecarlo.csv` list them).", "",
              f"ptczd-cosim {__version__}, CasADi {casadi.__version__}, FMPy {fmpy.__version__}; "
-             f"wall time of this call {wall:.1f} s ({sum(o.reused for o in outcomes)} of "
-             f"{len(outcomes)} runs reused from earlier calls).", "",
-             "## Table I: steady-state tracking error of the CDR Lissajous task", "",
-             f"Steady state: task time >= t_c = 1 s. Noise-polluted: {seeds} seeds, mean "
-             "(standard deviation); white position noise 0.1 mm with time-varying level, rates "
-             "and accelerations of tip and actuators through the same low-pass differentiators "
-             "(triple pole at 30 rad/s).", "",
-             "| method | noise | e_RMSE (m) | e_max (m) | paper e_RMSE (m) | paper e_max (m) "
-             "| runs (failed) |", "|---|---|---|---|---|---|---|"]
-    for r in t1:
-        pr, pm = PAPER_TABLE1[(r["method"], r["noise"])]
-        spread = (f" ({r['e_rmse_std_m']:.1e})" if r["runs"] > 1 else "")
-        spread_m = (f" ({r['e_max_std_m']:.1e})" if r["runs"] > 1 else "")
-        lines.append(f"| {r['method']} | {r['noise']} | {_fmt(r['e_rmse_m'])}{spread} | "
-                     f"{_fmt(r['e_max_m'])}{spread_m} | {pr:.1e} | {pm:.1e} | "
-                     f"{r['runs']} ({r['failed']}) |")
+             f"{workers} worker process(es). Table I and the single runs took {wall:.1f} s of "
+             f"wall time; the single runs alone {run_sum:.1f} s summed over runs "
+             f"({sum(o.reused for o in outcomes)} of {len(outcomes)} reused from earlier "
+             f"calls); the whole call with the Monte Carlo {total:.1f} s.", ""]
+    lines += _table1_lines(table1)
     failed = [o for o in outcomes if o.status != "completed"]
     if mc_rows:
         lines += _monte_carlo_lines(mc_rows)
@@ -438,6 +472,69 @@ def _write_report(out: Path, outcomes, t1, conv, figs, wall, models_dir: Path, f
                   ".md")
 
 
+def _claim(ours: Mapping[str, float], others: Sequence[Mapping[str, float]], key: str) -> str:
+    """Whether ours is "one order of magnitude smaller" than every other row in ``key``."""
+    vals = [o[key] for o in others]
+    if not (math.isfinite(ours[key]) and all(math.isfinite(v) for v in vals)):
+        return "cannot be judged (a method has no steady state)"
+    ratio = min(vals) / ours[key]
+    verdict = "holds" if ratio >= 10 else "fails"
+    return f"{verdict} (the best baseline is {ratio:.2g} times ours)"
+
+
+def _table1_lines(table1) -> list[str]:
+    """The report's Table I section (:mod:`ptczd_cosim.table1`)."""
+    from .table1 import REFERENCE_METHOD
+
+    rows = table1.rows
+    lines = ["## Table I: steady-state tracking error of the CDR Lissajous task", "",
+             "Steady state: task time >= t_c = 1 s. Noise-polluted: white position noise 0.1 mm "
+             "with time-varying level, rates and accelerations of tip and actuators through the "
+             "same low-pass differentiators (triple pole at 30 rad/s). Every method's gains were "
+             "chosen by the same procedure (`models/table1.toml`): its declared grid on "
+             "calibration seeds disjoint from the reported ones, the lowest mean e_RMSE (ties: "
+             "e_max) winning (`tuning.csv`, `figures/table1-tuning.png`). Reported: mean over "
+             f"the seeds (median, IQR); {len(table1.seeds)} seeds, the same for every method; "
+             "p: two-sided paired Wilcoxon signed-rank test of the per-seed e_RMSE against "
+             f"`{REFERENCE_METHOD}` (scipy.stats.wilcoxon).", "",
+             "| method | noise | runs (failed) | e_RMSE mean (median, IQR) (m) | e_max mean "
+             "(median) (m) | p vs ours | paper e_RMSE / e_max (m) | gains |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        pr, pm = PAPER_TABLE1.get((r["method"], r["noise"]), (math.nan, math.nan))
+        p = "" if math.isnan(r["wilcoxon_p"]) else f"{r['wilcoxon_p']:.2g}"
+        g = ", ".join(f"{k.split('.')[-1]} = {v:g}" for k, v in sorted(r["gains"].items()))
+        lines.append(
+            f"| {r['method']} | {r['noise']} | {r['n_runs']} ({r['n_failed']}) | "
+            f"{_fmt(r['e_rmse_m'])} ({_fmt(r['e_rmse_median_m'])}, {_fmt(r['e_rmse_iqr_m'])})"
+            f" | {_fmt(r['e_max_m'])} ({_fmt(r['e_max_median_m'])}) | {p} | "
+            f"{pr:.1e} / {pm:.1e} | {g} |")
+    lines += ["", "The paper's claim (\"the errors achieved by our method are one order of "
+              "magnitude smaller than those achieved by existing two methods in both the "
+              "noise-free and the noise-polluted cases\"), case by case, with our averaged-probe "
+              "PTCZD (`ours`) against OZND and AKF:", ""]
+    for noise in ("free", "noisy"):
+        sel = {r["method"]: r for r in rows if r["noise"] == noise}
+        others = [sel[m] for m in ("oznd", "akf") if m in sel]
+        if REFERENCE_METHOD in sel and others:
+            ours = sel[REFERENCE_METHOD]
+            lines.append(f"- {noise}: e_RMSE {_claim(ours, others, 'e_rmse_m')}; e_max "
+                         f"{_claim(ours, others, 'e_max_m')}.")
+        if "ours-paper-probe" in sel and others:
+            pp = sel["ours-paper-probe"]
+            lines.append(f"- {noise}, the paper's PTCZD (single-sample probe): e_RMSE "
+                         f"{_claim(pp, others, 'e_rmse_m')}; e_max "
+                         f"{_claim(pp, others, 'e_max_m')}.")
+    ranking = {}
+    for noise in ("free", "noisy"):
+        sel = sorted((r for r in rows if r["noise"] == noise and math.isfinite(r["e_rmse_m"])),
+                     key=lambda r: r["e_rmse_m"])
+        ranking[noise] = " < ".join(f"{r['method']} ({_fmt(r['e_rmse_m'])})" for r in sel)
+    lines += ["", "Ranking by mean e_RMSE: noise-free " + ranking["free"] + "; noise-polluted "
+              + ranking["noisy"] + ".", ""]
+    return lines
+
+
 def _monte_carlo_lines(rows) -> list[str]:
     """The report's section on the controller under noise (:mod:`ptczd_cosim.montecarlo`)."""
     from .montecarlo import QUANTILES
@@ -477,7 +574,8 @@ def register(parser) -> None:
     parser.add_argument("--models", default=None,
                         help="folder of the SSP systems (default: the package's models/)")
     parser.add_argument("--fmu-dir", default="fmus", help="folder of the FMUs (built if missing)")
-    parser.add_argument("--seeds", type=int, default=5, help="noise seeds for Table I")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="reported noise seeds of Table I (default: models/table1.toml's)")
     parser.add_argument("--stop-time", type=float, default=None,
                         help="shorten every run to this end time, s (for a quick look)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -486,16 +584,20 @@ def register(parser) -> None:
     parser.add_argument("--mc-samples", type=int, default=None, metavar="N",
                         help="seeds of each Monte Carlo sweep (default: the specs' 200, 40 for the "
                         "isolation runs)")
-    parser.add_argument("--workers", type=int, default=2, metavar="N",
-                        help="processes of the Monte Carlo sweeps (0: this process; default 2)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                        help="processes for the independent runs (0 or 1: one after another "
+                        "in this process; default: all cores)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
     import sys
 
-    if args.seeds < 1:
+    if args.seeds is not None and args.seeds < 1:
         print(f"--seeds {args.seeds}: expected an integer >= 1", file=sys.stderr)
+        return 2
+    if args.workers < 0:
+        print(f"--workers {args.workers}: expected an integer >= 0", file=sys.stderr)
         return 2
     models = models_dir() if args.models is None else Path(args.models)
     if not models.is_dir():

@@ -13,8 +13,7 @@ from .metrics import error_norm, jacobian_error
 if TYPE_CHECKING:  # pragma: no cover
     from .results import SimulationResult
 
-__all__ = ["plot_result", "paper_figures",
-    "monte_carlo_figure"]
+__all__ = ["plot_result", "paper_figures", "monte_carlo_figure", "table1_figures"]
 
 
 def plot_result(
@@ -294,3 +293,54 @@ def monte_carlo_figure(out, rows) -> list[str]:
         ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, f"{out}/figures", "montecarlo-e-max")
+
+
+def table1_figures(out, table1) -> list[str]:
+    """Table I's figures (:func:`ptczd_cosim.table1.run_table1`): the tuning, mean e_RMSE on
+    the calibration runs against each gain of each method (the other gains at their chosen
+    values), and box plots of the reported per-seed e_RMSE and e_max, noise-polluted."""
+    import math
+
+    import numpy as np
+
+    plt = _pyplot()
+    methods = list(dict.fromkeys(r["method"] for r in table1.tuning))
+    axes_of = {m: sorted({k for r in table1.tuning if r["method"] == m for k in r
+                          if k.startswith("controller.")}) for m in methods}
+    n = sum(len(v) for v in axes_of.values())
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.2), squeeze=False)
+    k = 0
+    for m in methods:
+        for gain in axes_of[m]:
+            ax = axes[0][k]
+            k += 1
+            for noise in ("free", "noisy"):
+                best = table1.best[(m, noise)]
+                rows = [r for r in table1.tuning if r["method"] == m and r["noise"] == noise
+                        and all(r[g] == best[g] for g in axes_of[m] if g != gain)]
+                xs = sorted({r[gain] for r in rows})
+                ys = []
+                for x in xs:
+                    v = np.array([r["e_rmse_m"] for r in rows if r[gain] == x], float)
+                    ys.append(float(v.mean()) if np.all(np.isfinite(v)) else math.nan)
+                ax.plot(xs, ys, "o-", label=noise)
+                ax.axvline(best[gain], ls=":", lw=1, color=ax.lines[-1].get_color())
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel(gain.split(".")[-1])
+            ax.set_title(m, fontsize=9)
+            ax.set_ylabel("mean e_RMSE (m)")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    files = _save(fig, f"{out}/figures", "table1-tuning")
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    names = [r["method"] for r in table1.rows if r["noise"] == "noisy"]
+    for ax, (i, label) in zip(axes, ((0, "e_RMSE"), (1, "e_max")), strict=True):
+        data = [np.array(table1.per_seed[(m, "noisy")][i], float) for m in names]
+        ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=names)
+        ax.set_yscale("log")
+        ax.set_ylabel(f"steady-state {label} (m)")
+        ax.set_title(f"noise-polluted, {len(table1.seeds)} seeds", fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
+    fig.tight_layout()
+    return files + _save(fig, f"{out}/figures", "table1-boxplots")

@@ -16,14 +16,16 @@ from ptczd_cosim.ssp import read_ssd
 # sweep point; the t_c = 2, 5 s points and the 5 s point-to-point task end before their t_c and
 # report no steady state (NaN), which the test checks too
 STOP = 4.3
+#: reported noise seeds of Table I in the short study (calibration: 1)
+SEEDS = 3
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory, project_models, fmu_dir):
     out = tmp_path_factory.mktemp("paper")
-    outcomes = paper.run_paper(out, project_models, fmu_dir, seeds=2, figures=True,
+    outcomes = paper.run_paper(out, project_models, fmu_dir, seeds=SEEDS, figures=True,
                                stop_time=STOP, progress=False, mc_samples=2,
-                               mc_isolation_samples=1, workers=0)
+                               mc_isolation_samples=1, workers=2, calibration_seeds=1)
     return out, {o.key: o for o in outcomes}
 
 
@@ -44,25 +46,36 @@ def test_three_methods_see_identical_plant_and_noise(study, project_models):
     ours.pop("controller"), oznd.pop("controller")
     assert ours == oznd
     # and the runs apply the same noise overrides (same seed, same sensor settings)
-    keys = [r for r in paper.paper_runs(2) if r.key in (a.key, b.key)]
-    assert keys[0].overrides == keys[1].overrides
+    keys = [r for r in paper.paper_runs(models=project_models) if r.key in (a.key, b.key)]
+    sensor = [{k: v for k, v in r.overrides.items() if not k.startswith("controller.")}
+              for r in keys]
+    assert sensor[0] == sensor[1] and "sensor.seed" in sensor[0]
+
+
+def _sweep_metrics(folder):
+    recs = [json.loads(p.read_text()) for p in sorted((folder / "runs").glob("*.json"))]
+    return sorted(recs, key=lambda r: r["index"])
 
 
 def test_report_numbers_come_from_result_files(study):
+    """Table I's numbers are the statistics of its sweeps' records (a second path to them),
+    and the report prints them."""
+    from ptczd_cosim.table1 import load_table1
+
     out, runs = study
     report = (out / "report.md").read_text()
     with open(out / "table1.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert {(r["method"], r["noise"]) for r in rows} == {
-        (m, n) for m in ("ours", "ours-paper-probe", "oznd", "akf") for n in ("free", "noisy")}
+    methods = [m.name for m in load_table1(paper.models_dir() / "table1.toml").methods]
+    assert [(r["method"], r["noise"]) for r in rows] == [
+        (m, n) for n in ("free", "noisy") for m in methods]
     for r in rows:
-        sel = [json.loads((out / "runs" / f"{k}.json").read_text())
-               for k in runs if k.startswith(f"table1-{r['method']}-{r['noise']}")]
-        vals = [s["e_rmse"] for s in sel if isinstance(s["e_rmse"], float)]
-        if vals:
-            assert float(r["e_rmse_m"]) == pytest.approx(sum(vals) / len(vals), rel=1e-6)
-            # the report prints the same number (3 significant digits)
-            assert f"{float(r['e_rmse_m']):.2e}" in report
+        recs = _sweep_metrics(out / "table1" / f"{r['method']}-{r['noise']}")
+        vals = [x["metrics"]["e_rmse"] for x in recs if x["status"] == "completed"]
+        assert int(r["n_runs"]) == len(vals) == (1 if r["noise"] == "free" else SEEDS)
+        assert float(r["e_rmse_m"]) == pytest.approx(np.mean(vals), rel=1e-6)  # %.6e
+        assert f"{float(r['e_rmse_m']):.2e}" in report
+        assert (r["wilcoxon_p"] == "") == (r["method"] == "ours" or r["noise"] == "free")
     with open(out / "convergence.csv") as fh:
         for row in csv.DictReader(fh):
             meta = json.loads((out / "runs" / f"{row['scenario']}.json").read_text())
@@ -74,15 +87,16 @@ def test_report_numbers_come_from_result_files(study):
 
 def test_finished_runs_are_reused(study, project_models, fmu_dir):
     out, runs = study
-    again = paper.run_paper(out, project_models, fmu_dir, seeds=2, figures=False,
-                            stop_time=STOP, progress=False)
+    again = paper.run_paper(out, project_models, fmu_dir, seeds=SEEDS, figures=True,
+                            stop_time=STOP, progress=False, mc_samples=2,
+                            mc_isolation_samples=1, workers=0, calibration_seeds=1)
     assert all(o.reused for o in again)
     assert {o.key: o.e_rmse for o in again} == pytest.approx({k: o.e_rmse for k, o in runs.items()},
                                                             nan_ok=True)
 
 
 def test_paper_runs_read_t_conv_from_the_ssds(project_models):
-    runs = {r.key: r for r in paper.paper_runs(1, models=project_models)}
+    runs = {r.key: r for r in paper.paper_runs(models=project_models)}
     assert runs["ctr_point"].t_conv == 5.0 and runs["cdr_load"].t_conv == 5.0
     assert runs["cdr_lissajous"].t_conv == 1.0
 
@@ -116,3 +130,36 @@ def test_monte_carlo_table_and_report(study):
     report = (out / "report.md").read_text()
     assert "## Under measurement noise: Monte Carlo over seeds" in report
     assert (out / "figures" / "montecarlo-e-max.png").exists()
+
+
+def test_tuning_reports_the_best_setting_of_each_grid(study):
+    """The gains in table1.csv are the grid point with the lowest mean e_RMSE in tuning.csv
+    (ties by e_max), for every method and noise case."""
+    out, _ = study
+    with open(out / "tuning.csv") as fh:
+        tuning = list(csv.DictReader(fh))
+    with open(out / "table1.csv") as fh:
+        table = {(r["method"], r["noise"]): json.loads(r["gains"]) for r in csv.DictReader(fh)}
+    for (method, noise), gains in table.items():
+        sel = [t for t in tuning if t["method"] == method and t["noise"] == noise]
+        by = {}
+        for t in sel:
+            by.setdefault(t["setting"], []).append(t)
+        assert len(by) >= 5  # at least five settings per method
+        def score(ts):
+            r = [float(t["e_rmse_m"] or "nan") for t in ts]
+            m = [float(t["e_max_m"] or "nan") for t in ts]
+            return (np.mean(r) if np.all(np.isfinite(r)) else np.inf,
+                    np.mean(m) if np.all(np.isfinite(m)) else np.inf)
+        best = min(by, key=lambda k: score(by[k]))
+        assert {k: float(by[best][0][k]) for k in gains} == pytest.approx(gains, rel=1e-6)
+
+
+def test_table1_single_runs_match_their_sweep(study):
+    """The noise-free single run of each method (figures, Jacobians) is the reported sweep's
+    run: same system, same gains, same numbers."""
+    out, runs = study
+    for key, o in runs.items():
+        if o.group == "table1" and o.labels["noise"] == "free":
+            rec = _sweep_metrics(out / "table1" / f"{o.labels['method']}-free")[0]
+            assert o.e_rmse == rec["metrics"]["e_rmse"], key

@@ -30,7 +30,8 @@ class RunSpec:
 
     ``parameters`` are the values applied on top of the SSD's bindings (fixed, swept, derived);
     ``swept`` the subset listed in the summary; ``t_control`` the scenario's start of control
-    (task time 0 of the metrics, s) and ``t_conv`` the parameter holding the design t_c.
+    (task time 0 of the metrics, s) and ``t_conv`` the parameter holding the design t_c, or
+    the design t_c itself (s) when the spec takes it from the scenario.
     """
 
     index: int
@@ -43,7 +44,7 @@ class RunSpec:
     record: tuple[str, ...]
     output: str
     t_control: float
-    t_conv: str
+    t_conv: str | float
     fmu_dir: str | None = None
 
 
@@ -59,7 +60,9 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
 
     ssd = spec.system_path
     structure, files, fmus = system_inputs(ssd, spec.fmu_dir)
-    t_control = ScenarioInfo.from_structure(structure).t_control
+    info = ScenarioInfo.from_structure(structure)
+    t_control = info.t_control
+    t_conv = info.t_conv if spec.t_conv is None else spec.t_conv
     base = structure.parameter_values()
     infos = {c.name: read_fmu_info(ssd.parent / c.source) for c in structure.components}
     for n in (*spec.fixed, *spec.swept):
@@ -69,7 +72,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
                 f"parameter {n!r}: no component {comp!r}; components are {sorted(infos)}"
             )
         infos[comp].settable(var)
-    for n in (*spec.recorded, spec.t_conv):
+    for n in (*spec.recorded, *((spec.t_conv,) if spec.t_conv is not None else ())):
         comp, _, var = n.partition(".")
         if comp not in infos:
             raise ValueError(
@@ -85,7 +88,8 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
         "stop_time": None if spec.stop_time is None else repr(float(spec.stop_time)),
         "record": list(spec.recorded),
         "output": spec.output,
-        "metrics": {"t_control": repr(t_control), "t_conv": spec.t_conv},
+        "metrics": {"t_control": repr(t_control),
+                    "t_conv": t_conv if isinstance(t_conv, str) else repr(t_conv)},
     }
     runs = []
     for index, point in enumerate(spec.points()):
@@ -106,7 +110,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
                 record=spec.recorded,
                 output=spec.output,
                 t_control=t_control,
-                t_conv=spec.t_conv,
+                t_conv=t_conv,
                 fmu_dir=None if spec.fmu_dir is None else str(Path(spec.fmu_dir).resolve()),
             )
         )

@@ -124,9 +124,11 @@ class SweepSpec:
         Per run: the recorded signals as NPZ plus the JSON record, or the JSON record alone.
     record : sequence of str
         Variables recorded besides the metric signals (``reference.r_d``, ``plant.r_a``).
-    t_conv : str
+    t_conv : str or None
         Parameter holding the design convergence time (start of the steady state, s); read per
-        run, so sweeping it works. The task's time 0 (start of control, s) is the scenario's
+        run, so sweeping it works. None: the scenario's t_c from its SSD
+        (:attr:`~ptczd_cosim.ssp.ScenarioInfo.t_conv`; for controllers without a t_c
+        parameter, such as the baselines). The task's time 0 (start of control, s) is the scenario's
         ``t_control`` (:class:`~ptczd_cosim.ssp.ScenarioInfo`).
     models_dir : path, optional
         Folder of the scenario files (default: the package's ``models/``).
@@ -147,7 +149,7 @@ class SweepSpec:
     stop_time: float | None = None
     output: str = "npz"
     record: Sequence[str] = ()
-    t_conv: str = "controller.t_conv"
+    t_conv: str | None = "controller.t_conv"
     models_dir: str | Path | None = None
     fmu_dir: str | Path | None = None
     name: str = ""
@@ -202,7 +204,7 @@ class SweepSpec:
             raise ValueError(f"stop_time = {self.stop_time} s; expected a finite time > 0")
         if self.output not in OUTPUTS:
             raise ValueError(f"output {self.output!r}; expected one of {OUTPUTS}")
-        for n in (*self.record, self.t_conv):
+        for n in (*self.record, *((self.t_conv,) if self.t_conv is not None else ())):
             check_name("variable", n)
 
     @property

@@ -95,7 +95,8 @@ def execute_run(run: RunSpec, cache: SystemCache) -> dict[str, object]:
             out["status"], out["error"] = "stopped", result.reason
         else:
             values = result.metadata["parameters"]
-            t_conv = _lookup(values, run.t_conv)
+            t_conv = (run.t_conv if isinstance(run.t_conv, float)
+                      else _lookup(values, run.t_conv))
             try:
                 m = result_metrics(result, run.t_control, t_conv)
             except ValueError as exc:
