@@ -84,6 +84,7 @@ class MonteCarloRow:
     folder: str
     e_rmse_runs: tuple[float, ...] = ()  #: every completed run's e_RMSE
     e_max_runs: tuple[float, ...] = ()  #: every completed run's e_max
+    seconds: float = 0.0  #: the runs' own run times, summed (s)
 
     def csv_row(self) -> dict[str, object]:
         out = {"sweep": self.sweep, "variant": self.variant, "runs": self.runs,
@@ -114,7 +115,8 @@ def _row(sweep: str, variant: str, label: str, bound: float, res, folder: Path) 
         max_ratio=float(np.max(m / r)) if ok.any() else nan,
         bound=bound, within=int(np.sum(m <= bound)) if math.isfinite(bound) else int(ok.sum()),
         folder=str(folder), e_rmse_runs=tuple(float(v) for v in r),
-        e_max_runs=tuple(float(v) for v in m))
+        e_max_runs=tuple(float(v) for v in m),
+        seconds=sum(float(x.get("seconds") or 0.0) for x in res.records if x))
 
 
 def run_monte_carlo(out: str | Path, models: str | Path, fmu_dir: str | Path | None = None,

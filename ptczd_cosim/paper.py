@@ -4,14 +4,19 @@
 
 * the scenarios of :data:`~ptczd_cosim.scenarios.PAPER_SCENARIOS` (CDR Lissajous, CTR circle,
   CTR point-to-point) with our controller, noise-free;
-* Table I: the CDR Lissajous task with ours, OZND and AKF, noise-free (deterministic: one run)
-  and noise-polluted (:func:`~ptczd_cosim.scenarios.noise_parameters`, ``seeds`` seeds);
+* Table I (:mod:`ptczd_cosim.table1`): the CDR Lissajous task with ours, the paper's PTCZD
+  (single-sample probe), OZND and AKF, each tuned by one procedure on calibration seeds and
+  reported noise-free (one deterministic run) and noise-polluted
+  (:func:`~ptczd_cosim.scenarios.noise_parameters`, 30 seeds, paired tests against ours),
+  plus one noise-free and one noisy single run of each for the figures;
 * the sweep of t_c in {0.5, 1, 2, 5} s on the CDR Lissajous task;
+* the noise Monte Carlo (:mod:`ptczd_cosim.montecarlo`, 200 seeds per sweep);
 
 from the SSP systems in ``models/`` through the co-simulation master -- what a run needs to
 know of its scenario (start of control, t_c, actuator units, push window) is read from the SSD
 (:class:`~ptczd_cosim.ssp.ScenarioInfo`) -- and writes
-``DIR/table1.csv``, ``DIR/convergence.csv``, ``DIR/runs.csv`` (every run's metrics), figures in
+``DIR/table1.csv``, ``DIR/tuning.csv``, ``DIR/montecarlo.csv``, ``DIR/convergence.csv``,
+``DIR/runs.csv`` (every single run's metrics), figures in
 ``DIR/figures/`` (PNG and PDF) and ``DIR/report.md``. A finished run is reused when its inputs
 (the scenario's SSD and SSV bytes, every FMU's source hash, the overrides, the package version)
 are unchanged: its metrics live in ``DIR/runs/<key>.json`` under the hash of those inputs, and
@@ -393,7 +398,8 @@ def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Pa
     from .fmu.build import MANIFEST
 
     wall, total = walls
-    run_sum = sum(o.wall_seconds for o in outcomes if not o.reused)
+    single = sum(o.wall_seconds for o in outcomes if not o.reused)
+    run_sum = single + table1.seconds + sum(r.seconds for r in mc_rows)
     lines = ["# ptczd-cosim: the paper's studies", "",
              "Reproduction of Section IV of Tan, Yu and Huang, *Predefined-Time Convergent Motion "
              "Control for Heterogeneous Continuum Robots*, as FMI 2.0 co-simulations of the "
@@ -401,10 +407,11 @@ def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Pa
              "result files (`runs/`, `tuning/`, `table1/`, `montecarlo/`; `runs.csv`, "
              "`tuning.csv`, `table1.csv`, `montecarlo.csv` list them).", "",
              f"ptczd-cosim {__version__}, CasADi {casadi.__version__}, FMPy {fmpy.__version__}; "
-             f"{workers} worker process(es). Table I and the single runs took {wall:.1f} s of "
-             f"wall time; the single runs alone {run_sum:.1f} s summed over runs "
-             f"({sum(o.reused for o in outcomes)} of {len(outcomes)} reused from earlier "
-             f"calls); the whole call with the Monte Carlo {total:.1f} s.", ""]
+             f"{workers} worker process(es): wall time {total:.1f} s for the whole call "
+             f"({wall:.1f} s for Table I and the single runs), against {run_sum:.1f} s of the "
+             f"runs' own times summed (single runs {single:.1f} s, Table I's sweeps "
+             f"{table1.seconds:.1f} s, the Monte Carlo {sum(r.seconds for r in mc_rows):.1f} s; "
+             f"runs done by earlier calls are reused and count 0 here).", ""]
     lines += _table1_lines(table1)
     failed = [o for o in outcomes if o.status != "completed"]
     if mc_rows:

@@ -325,7 +325,9 @@ def table1_figures(out, table1) -> list[str]:
                     ys.append(float(v.mean()) if np.all(np.isfinite(v)) else math.nan)
                 ax.plot(xs, ys, "o-", label=noise)
                 ax.axvline(best[gain], ls=":", lw=1, color=ax.lines[-1].get_color())
-            ax.set_xscale("log")
+            xs_all = [r[gain] for r in table1.tuning if r["method"] == m]
+            if min(xs_all) > 0 and max(xs_all) / min(xs_all) >= 10:
+                ax.set_xscale("log")  # a grid over decades; a narrow one (fading) stays linear
             ax.set_yscale("log")
             ax.set_xlabel(gain.split(".")[-1])
             ax.set_title(m, fontsize=9)

@@ -164,6 +164,7 @@ class Table1Result:
     rows: tuple[dict, ...]  #: one row per (method, noise): statistics and gains
     per_seed: Mapping[tuple[str, str], tuple[tuple[float, ...], tuple[float, ...]]]
     seeds: tuple[float, ...]  #: the reported seeds (noise-polluted)
+    seconds: float = 0.0  #: the sweeps' runs' own run times, summed (s)
 
 
 def _draw(count: int, seed: int) -> list[float]:
@@ -195,6 +196,7 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
         raise ValueError(f"table1: calibration and reported seeds overlap: {both}")
     noise = {k: v for k, v in noise_parameters().items() if k != "sensor.seed"}
     tuning_rows, best, rows, per_seed = [], {}, [], {}
+    seconds = 0.0
 
     def sweep(method: MethodSpec, noisy: bool, grid, fixed, seeds, folder):
         sp = SweepSpec(
@@ -205,7 +207,10 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
             t_conv=None, models_dir=models, fmu_dir=fmu_dir, stop_time=stop_time,
             name=f"Table I {method.name} {'noisy' if noisy else 'free'}")
         folder.mkdir(parents=True, exist_ok=True)
-        return run_sweep(sp, folder, workers=workers, progress=progress)
+        res = run_sweep(sp, folder, workers=workers, progress=progress)
+        nonlocal seconds
+        seconds += sum(float(r.get("seconds") or 0.0) for r in res.records if r)
+        return res
 
     for noise_case in NOISES:
         noisy = noise_case == "noisy"
@@ -236,7 +241,8 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
             st = statistics(r, m, None if method.name == REFERENCE_METHOD else ref)
             rows.append({"method": method.name, "noise": noise_case, **st,
                          "gains": dict(best[(method.name, noise_case)])})
-    return Table1Result(tuple(tuning_rows), best, tuple(rows), per_seed, tuple(reported))
+    return Table1Result(tuple(tuning_rows), best, tuple(rows), per_seed, tuple(reported),
+                        seconds)
 
 
 def with_gains(result: Table1Result, method: str, noise: str) -> dict[str, float]:
