@@ -33,8 +33,9 @@ def compiled_layout(tmp_path_factory):
     """What the C compiler makes of the header: field -> (offset, size), the struct's size and
     every constant's value."""
     cc = shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
+    # the project compiles every FMU and the fast path with gcc: without it this check, like
+    # the rest of the suite, cannot be carried out, which is a failure, not a skip
+    assert cc is not None, "gcc not found on PATH; the project needs a C compiler"
     d = tmp_path_factory.mktemp("layout")
     (d / HEADER_NAME).write_text(c_header())
     lines = [f'#include "{HEADER_NAME}"', "#include <stdio.h>", "int main(void) {"]
