@@ -114,7 +114,7 @@ def paper_runs(stop_time: float | None = None, models: str | Path | None = None,
                              {**own, **gains.get((method, "free"), {})}, 1.0, True, "table1",
                              {"method": method, "noise": "free", "seed": 0}))
         runs.append(PaperRun(f"table1-{method}-noisy-s1", name,
-                             {**own, **noise_parameters(seed=1), "sensor.seed": noisy_seed,
+                             {**own, **noise_parameters(seed=noisy_seed),
                               **gains.get((method, "noisy"), {})}, 1.0, True, "table1",
                              {"method": method, "noise": "noisy", "seed": noisy_seed}))
     for t_c in T_CONV_SWEEP:

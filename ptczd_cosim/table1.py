@@ -30,12 +30,15 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Table1Spec", "MethodSpec", "load_table1", "select_best", "statistics",
-           "run_table1", "Table1Result", "NOISES", "REFERENCE_METHOD"]
+           "run_table1", "Table1Result", "NOISES", "REFERENCE_METHOD", "replace_seeds",
+           "SEED_RANGE"]
 
 #: the noise cases of Table I
 NOISES = ("free", "noisy")
 #: the method the others are tested against
 REFERENCE_METHOD = "ours"
+#: noise seeds are drawn from [low, high] (the sensor's generator takes 1 .. 2^31 - 2)
+SEED_RANGE = (1000, 2147483646)
 
 
 @dataclass(frozen=True)
@@ -170,14 +173,8 @@ class Table1Result:
 def _draw(count: int, seed: int) -> list[float]:
     from .sweep import Sample
 
-    return [float(s) for s in Sample("integers", 1000, 2147483646).draw(
+    return [float(s) for s in Sample("integers", *SEED_RANGE).draw(
         np.random.default_rng(seed), count)]
-
-
-def _metric_lists(res, n_settings: int, per: int):
-    r, m = res.metric("e_rmse"), res.metric("e_max")
-    return ([r[i * per:(i + 1) * per] for i in range(n_settings)],
-            [m[i * per:(i + 1) * per] for i in range(n_settings)])
 
 
 def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None = None,
@@ -201,7 +198,7 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
     def sweep(method: MethodSpec, noisy: bool, grid, fixed, seeds, folder):
         sp = SweepSpec(
             scenario=method.system, grid=grid,
-            random={"sensor.seed": Sample("integers", 1000, 2147483646)} if noisy else {},
+            random={"sensor.seed": Sample("integers", *SEED_RANGE)} if noisy else {},
             samples=seeds[0] if noisy else 0, seed=seeds[1] if noisy else 0,
             fixed={**method.fixed, **(noise if noisy else {}), **fixed}, output="metrics",
             t_conv=None, models_dir=models, fmu_dir=fmu_dir, stop_time=stop_time,
@@ -219,15 +216,17 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
             res = sweep(method, noisy, method.grid, {}, spec.calibration,
                         out / "tuning" / f"{method.name}-{noise_case}")
             per = spec.calibration[0] if noisy else 1
+            e_rmse, e_max = res.metric("e_rmse"), res.metric("e_max")
             for k, rec in enumerate(res.records):
                 i = k // per
                 tuning_rows.append({
                     "method": method.name, "noise": noise_case, "setting": f"s{i}",
                     "seed": rec["parameters"].get("sensor.seed", "") if rec else "",
                     "status": rec["status"] if rec else "not run",
-                    "e_rmse_m": res.metric("e_rmse")[k], "e_max_m": res.metric("e_max")[k],
+                    "e_rmse_m": e_rmse[k], "e_max_m": e_max[k],
                     **settings[i]})
-            r, m = _metric_lists(res, len(settings), per)
+            r = [e_rmse[i * per:(i + 1) * per] for i in range(len(settings))]
+            m = [e_max[i * per:(i + 1) * per] for i in range(len(settings))]
             choice = settings[select_best(settings, r, m)]
             best[(method.name, noise_case)] = choice
             rep = sweep(method, noisy, {}, choice, spec.reported,
@@ -243,11 +242,6 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
                          "gains": dict(best[(method.name, noise_case)])})
     return Table1Result(tuple(tuning_rows), best, tuple(rows), per_seed, tuple(reported),
                         seconds)
-
-
-def with_gains(result: Table1Result, method: str, noise: str) -> dict[str, float]:
-    """The overrides a single run of ``method`` in ``noise`` needs to use the chosen gains."""
-    return dict(result.best[(method, noise)])
 
 
 def replace_seeds(spec: Table1Spec, calibration: int, reported: int) -> Table1Spec:

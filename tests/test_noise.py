@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from ptczd_cosim.controllers import ControllerParams, build_controller, probing_duration
 from ptczd_cosim.master import simulate
+from ptczd_cosim.scenarios import noise_parameters
 from ptczd_cosim.ssp import ScenarioInfo
 from ptczd_cosim.study import METRIC_SIGNALS, result_metrics
 
@@ -102,11 +103,8 @@ def test_the_run_that_stopped_completes(project_models):
     assert new.completed, new.reason
 
 
-#: Table I noise (``scenarios.noise_parameters``) without its seed
-TABLE1_NOISE = {"sensor.sigma_r": 1e-4, "sensor.noise_depth": 0.5,
-                "sensor.noise_omega": 2 * np.pi / 5, "sensor.differentiator": 1.0,
-                "sensor.omega_f": 30.0, "enc_a.differentiator": 1.0, "enc_a.omega_f": 30.0,
-                "enc_b.differentiator": 1.0, "enc_b.omega_f": 30.0}
+#: Table I noise without its seed
+TABLE1_NOISE = {k: v for k, v in noise_parameters().items() if k != "sensor.seed"}
 #: 3 s of task time after the 1.3 s probing phase, t_c = 1 s
 STOP = 4.3
 #: every run's e_max at the Table I noise stays below 2 mm (the Monte Carlo bound); over 200
@@ -125,3 +123,12 @@ def test_random_seeds_neither_burst_nor_diverge(project_models, seed):
     m = result_metrics(res, info.t_control, info.t_conv)
     assert np.isfinite(m.e_rmse) and m.e_max <= E_MAX_BOUND, (seed, m.e_max)
     assert m.e_max <= 4 * m.e_rmse, (seed, m.e_max, m.e_rmse)
+
+
+def test_the_monte_carlo_spec_has_the_table1_noise(project_models):
+    """models/sweeps/cdr_noise_table1.toml writes the Table I noise out (TOML cannot call
+    ``noise_parameters``); it must stay equal to it."""
+    from ptczd_cosim.sweep import load_spec
+
+    spec = load_spec(project_models / "sweeps" / "cdr_noise_table1.toml")
+    assert spec.fixed == pytest.approx(TABLE1_NOISE, rel=1e-15)
