@@ -565,7 +565,10 @@ def _point_lines(points) -> list[str]:
              "Seeded random targets 15-30 mm from the start tip, each checked reachable "
              "(`scenarios.point_targets`), t_c = 5 s, 10 s runs of `ctr_point` / `cdr_point` "
              "with the target overridden (every run in `point_targets.csv`). Reached: measured "
-             "t_conv <= t_c.", "",
+             "t_conv <= t_c. While the reference is at rest the controller adds one small "
+             "sine per actuator (`excite`, `excite_freq`; tip displacement at most "
+             "excite |e(0)|, half the convergence band by default), so that eq. (15) learns "
+             "J_A in every direction, not only along the path.", "",
              "| robot | targets | reached by t_c | estimator on in >= 90 % of steps | both | "
              "t_conv median / max (s) | J error at the end, median / max |",
              "|---|---|---|---|---|---|---|"]

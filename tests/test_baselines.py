@@ -134,11 +134,13 @@ def test_same_interface_as_the_ptczd_controller(blocks, method):
     assert blk.input_names == ours.input_names
     assert blk.output_names == ours.output_names
     assert [v.unit for v in blk.outputs] == [v.unit for v in ours.outputs]
-    # PTCZD's own parameters, and its guard default: its damped estimator needs no gate (0)
-    own = ("p", "t_conv", "nu_s", "mu_rel", "phi_dot_min")
+    # PTCZD's own parameters, its guard default (its damped estimator needs no gate: 0) and
+    # its excitation at rest (on; the baselines keep their published laws: off)
+    own = ("p", "t_conv", "nu_s", "mu_rel", "phi_dot_min", "excite")
     shared = {v.name: v.start for v in ours.parameters if v.name not in own}
     assert "phi_dot_min" in {v.name for v in blk.parameters}
     mine = {v.name: v.start for v in blk.parameters}
+    assert mine["excite"] == 0.0
     assert {k: mine[k] for k in shared} == shared
     np.testing.assert_array_equal(blk.feedthrough(), ours.feedthrough())
     assert blk.status_messages[0] == ours.status_messages[0]

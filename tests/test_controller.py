@@ -45,8 +45,10 @@ def _closed_loop(params: ControllerParams, task: str, t_end: float, plant=_linea
 @pytest.mark.parametrize("task", ["tracking", "point"])
 @pytest.mark.parametrize("t_conv", [0.5, 1.0, 5.0])
 def test_closed_loop_linear_plant_converges_by_t_conv(t_conv, task):
+    # excite = 0: the IK and estimator laws alone (the excitation at rest moves the tip by
+    # design, tests/test_estimator.py)
     params = ControllerParams(t_conv=t_conv, nu_s=1 / t_conv, probe_settle=SETTLE,
-                              phi0=0.0, probe_delta=1e-4)
+                              phi0=0.0, probe_delta=1e-4, excite=0.0)
     tau, y, u, names = _closed_loop(params, task, t_end=1.2 * t_conv + 1.0)
     e = np.linalg.norm(u[:, 0:3] - u[:, 6:9], axis=1)
     ctrl = tau >= 0
@@ -65,7 +67,7 @@ def test_closed_loop_linear_plant_converges_by_t_conv(t_conv, task):
 
 
 def test_rest_after_convergence_stays_finite_and_bounded():
-    params = ControllerParams(t_conv=1.0, nu_s=1.0, probe_settle=SETTLE)
+    params = ControllerParams(t_conv=1.0, nu_s=1.0, probe_settle=SETTLE, excite=0.0)
     tau, y, u, names = _closed_loop(params, "point", t_end=31.0)
     assert np.all(np.isfinite(y))
     rest = tau >= 1.0
@@ -122,6 +124,9 @@ def test_only_error_outputs_are_direct_feedthrough():
         ({"damping_max": -1.0}, r"damping_max = -1.0"),
         ({"phi0": [0.0, float("nan"), 0, 0, 0, 0]}, r"phi0"),
         ({"n": 0}, r"n = 0"),
+        ({"excite": 1.0}, r"excite = 1.0; expected 0 <= excite < 1"),
+        ({"excite": -1e-4}, r"excite = -0.0001"),
+        ({"excite_freq": 0.0}, r"excite_freq = 0.0; expected a finite frequency > 0 Hz"),
     ],
 )
 def test_bad_parameters_raise(kwargs, match):

@@ -43,7 +43,7 @@ def _old_update_block():
         estimator=lambda ctx: znd_estimator(
             ctx, lambda eps: ctx.P["nu_s"] * activation(eps, ctx.P["p"])),
         extra_state={}, extra_x0=lambda P: ca.DM.zeros(0, 1))
-    return assemble(method, replace(PARAMS, phi_dot_min=1e-9), 3, 6, 10)
+    return assemble(method, replace(PARAMS, phi_dot_min=1e-9, excite=0.0), 3, 6, 10)
 
 
 def _jacobian(phi):
@@ -58,7 +58,21 @@ def _run(blk):
 
 @pytest.fixture(scope="module")
 def new_run():
+    """The sampled-data update without the excitation at rest (``excite = 0``)."""
+    return _run(build_controller(params=replace(PARAMS, excite=0.0)))
+
+
+@pytest.fixture(scope="module")
+def excited_run():
+    """The PTCZD block as it comes: the sampled-data update and the excitation at rest."""
     return _run(build_controller(params=PARAMS))
+
+
+def _full_error(tau, y, u, names):
+    """``||J_A - J||_F / ||J||_F`` per sample."""
+    JA = col(names, y, "J_A").reshape(-1, 3, 6)
+    J = np.stack([_jacobian(p) for p in u[:, 15:21]])
+    return np.linalg.norm(JA - J, axis=(1, 2)) / np.linalg.norm(J, axis=(1, 2))
 
 
 def test_estimator_stays_on_and_converges_in_the_excited_directions(new_run):
@@ -88,6 +102,27 @@ def test_estimator_stays_on_and_converges_in_the_excited_directions(new_run):
     e = np.linalg.norm(u[:, 0:3] - u[:, 6:9], axis=1)
     assert e[tau >= 1.05 * T_CONV].max() <= 1e-3 * e[ctrl][0]
     # the estimator applied its update in every control step but the first
+    active = y[:, names.index("estimator_active")][ctrl]
+    assert active.mean() >= 0.99
+
+
+def test_excitation_at_rest_learns_every_column(new_run, excited_run):
+    """Without excitation J_A at rest is right only along the path: the rest of the change of
+    J over the motion (about 3.5 % of ||J||_F here) stays. With the excitation at rest the
+    estimator learns J in every direction within the 3 s of rest, while the tip stays within
+    ``excite |e(0)|`` of the target (the bound of its amplitudes, ``_excitation``)."""
+    err_off = _full_error(*new_run)
+    err_on = _full_error(*excited_run)
+    tau, y, u, names = excited_run
+    ctrl = tau > 0
+    assert np.all(np.isfinite(y))
+    # both start from the same probe: the runs differ only once the reference is at rest
+    assert err_on[ctrl][0] == err_off[ctrl][0]
+    assert err_off[-1] >= 0.02, "the unexcited part of J's change must remain without excitation"
+    # 7.2e-4 seen; 2e-3 is 17 times below the unexcited error and leaves a factor 2.7
+    assert err_on[-1] <= 2e-3
+    e = np.linalg.norm(u[:, 0:3] - u[:, 6:9], axis=1)
+    assert e[tau >= 1.05 * T_CONV].max() <= PARAMS.excite * e[ctrl][0]
     active = y[:, names.index("estimator_active")][ctrl]
     assert active.mean() >= 0.99
 

@@ -96,6 +96,10 @@ paper's behaviour is recovered):
   below ``phi_dot_min h``. The PTCZD block's estimator (:func:`sampled_znd_estimator`) damps
   ``pinv(phi_dot)`` relative to the motion's peak rate instead and needs no gate: its default
   is 0, so it stays on through the rest of a point-to-point task.
+* ``excite``, ``excite_freq``: not a guard but the excitation at rest (:func:`_excitation`):
+  while the reference is at rest the command carries one small sine per actuator, so that the
+  estimator keeps learning every column of J once the motion has stopped (a tracking reference
+  never turns it on).
 * ``manip_min``, ``damping_max``: damped least squares for a near-singular ``J_A`` in the IK law
   (Nakamura and Hanafusa's variable damping): with manipulability ``w = sqrt(det(J_A J_A^T))``,
   ``pinv(J_A) = J_A^T (J_A J_A^T + lambda^2 I)^-1`` with
@@ -148,6 +152,7 @@ _STATUS_TAIL = (
     "phi_min[i] must not exceed phi_max[i], and phi_dot_max[i] must be > 0",
     "the guard parameters phi_dot_min, manip_min, damping_max must be >= 0",
     "probe_window must satisfy 0 <= probe_window < 1",
+    "excite must satisfy 0 <= excite < 1 and excite_freq must be > 0 Hz",
 )
 
 
@@ -224,6 +229,16 @@ class SharedParams:
     probe_window : float
         Fraction of each probing hold, at its end, over which the recorded tip position is
         averaged, 0 <= probe_window < 1 (0: the single sample at the end of the hold).
+    excite : float
+        Excitation at rest, 0 <= excite < 1: while the reference is at rest, one sine per
+        actuator whose tip displacement through J_A is ``excite |e(0)| / n`` (``e(0)``: the
+        error at the first control step), so that eq. (15) learns every column of J, not only
+        the direction of the motion (:func:`_excitation`); 0 switches it off (the default
+        here, so that the baselines run their published laws; the PTCZD block's default is
+        5e-4).
+    excite_freq : float
+        Lowest frequency of the excitation in Hz (> 0; the others up to twice it), at most
+        ``1 / (16 h)``; keep it within the actuators' bandwidth.
     actuator_feedback : int
         0: the estimator takes the block's own command rate and acceleration as the actuators'
         (the paper's idealisation, exact when the actuators follow the commands without lag);
@@ -255,6 +270,8 @@ class SharedParams:
     actuator_feedback: int = 0
     t_conv: float = DEFAULT_T_CONV
     probe_window: float = 0.2
+    excite: float = 0.0
+    excite_freq: float = 10.0
 
     def __post_init__(self) -> None:
         _check_dimensions(self)
@@ -326,6 +343,11 @@ def _check_probing_and_guards(par) -> None:
     if not (math.isfinite(par.probe_window) and 0 <= par.probe_window < 1):
         raise ValueError(f"probe_window = {par.probe_window!r}; expected 0 <= probe_window < 1 "
                          "(a fraction of the probing hold)")
+    if not (math.isfinite(par.excite) and 0 <= par.excite < 1):
+        raise ValueError(f"excite = {par.excite!r}; expected 0 <= excite < 1 (a fraction of the "
+                         "initial task error)")
+    if not (math.isfinite(par.excite_freq) and par.excite_freq > 0):
+        raise ValueError(f"excite_freq = {par.excite_freq!r}; expected a finite frequency > 0 Hz")
     if not math.isfinite(par.t_probe):
         raise ValueError(f"t_probe = {par.t_probe!r}; expected a finite time in s")
     deltas = _vec(par.probe_delta, par.n, "probe_delta")
@@ -370,6 +392,10 @@ def _probing_and_guard_variables(par) -> tuple[Variable, ...]:
         Variable("actuator_feedback", "1", "1: the estimator uses the measured actuator signals "
                  "phi_a, phi_a_dot, phi_a_ddot; 0: the block's own commands",
                  float(par.actuator_feedback), 0.0, 1.0),
+        Variable("excite", "1", "excitation at rest: tip amplitude per actuator as a fraction "
+                 "of the initial error over n; 0: off", par.excite, 0.0, below(1.0)),
+        Variable("excite_freq", "Hz", "lowest frequency of the excitation at rest",
+                 par.excite_freq, above(0.0)),
     )
 
 
@@ -378,7 +404,7 @@ def _probing_and_guard_sizes(n: int) -> dict[str, int]:
     return {"phi0": n, "probe_delta": n, "probe_settle": 1, "t_probe": 1, "probe_window": 1,
             "phi_dot_min": 1,
             "manip_min": 1, "damping_max": 1, "phi_min": n, "phi_max": n, "phi_dot_max": n,
-            "actuator_feedback": 1}
+            "actuator_feedback": 1, "excite": 1, "excite_freq": 1}
 
 
 def _unpack(vec, sizes: dict[str, int]) -> dict[str, object]:
@@ -423,13 +449,13 @@ def _base_state_sizes(m: int, n: int) -> dict[str, int]:
     append its own)."""
     return {"phi": n, "phi_dot": n, "phi_ddot": n, "J_A": m * n, "r_rest": m,
             "seg": 1, "nu_c": 1, "r_d_dot_prev": m, "h_prev": 1, "r_sum": m, "n_sum": 1,
-            "updated": 1}
+            "updated": 1, "exc_amp": 1}
 
 
 def _base_x0(P, m: int, n: int):
     """Initial values of the entries of :func:`_base_state_sizes` (before probing)."""
     return ca.vertcat(P["phi0"], ca.DM.zeros(2 * n + m * n + m), -1, 0, ca.DM.zeros(m), 0,
-                      ca.DM.zeros(m), 0, 0)
+                      ca.DM.zeros(m), 0, 0, 0)
 
 
 def _state_names(x_sizes: dict[str, int]) -> tuple[str, ...]:
@@ -555,7 +581,7 @@ def _ik_step(U, P, J_ctrl, phi_k, rdd, feedback, h, dt, substeps: int):
 
 
 def _base_state_next(pr: Probing, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, applied,
-                     nu_c, m: int, n: int):
+                     nu_c, exc_amp, m: int, n: int):
     """The entries of :func:`_base_state_sizes` after the step. ``updated`` (the output
     ``estimator_active``) is 1 after a control step, other than the first (which only loads
     the probed J_A(0)), in which the method's estimator ``applied`` its update law."""
@@ -578,7 +604,69 @@ def _base_state_next(pr: Probing, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl,
         ca.if_else(pr.controlling, ca.DM.zeros(m), pr.r_sum),
         ca.if_else(pr.controlling, 0, pr.n_sum),
         ca.if_else(updated, 1, 0),
+        ca.if_else(pr.controlling, exc_amp, 0),
     )
+
+
+#: reference rate (m/s) at or below which the reference is at rest (the excitation's gate)
+REST_RATE = 1e-9
+#: fewest samples per period of the excitation's fastest component
+EXCITE_SAMPLES = 8
+
+
+def _excitation(t, h, U, P, X, pr: Probing, J, n: int):
+    """The excitation at rest over the step from ``t`` to ``t + h``: ``(dphi, rate, amp)``.
+
+    Why: the update of eq. (15) is rank one, along ``phi_dot``, and the IK keeps ``phi_dot`` in
+    the row space of J_A and, on a point-to-point task, nearly along one direction; as the
+    robot moves, J changes in every direction (about 30 % of ``||J||_F`` on the CTR task), so
+    at rest J_A is right along the path's direction and stale in the others. No update law can
+    learn a direction the data do not contain: parameter estimates converge under persistent
+    excitation only (Ioannou and Sun, *Robust Adaptive Control*, 1996), and an adaptive
+    controller whose reference does not excite adds a small probing signal (Astrom and
+    Wittenmark, *Adaptive Control*, 1995). So while the reference is at rest
+    (``|r_d_dot| <= REST_RATE``) after the first control step, the block adds to its command
+
+    ``dphi_i(t) = a_i sin(w_i t)``,
+    ``a_i = min(excite |e(0)| / (n ||J_A e_i||), |probe_delta_i|)``,
+    ``w_i = 2 pi f 2^(i/n)``, ``f = min(excite_freq, 1 / (16 h))``:
+
+    one sine per actuator, at frequencies in ``[f, 2 f)`` whose ratios are irrational, so that
+    ``phi_dot`` turns through every direction of the actuator space; the amplitude of each is
+    the tip displacement ``excite |e(0)| / n`` through the estimate's own column (capped at
+    ``|probe_delta_i|``, the move the probing already makes, so that an actuator whose column
+    of J_A is 0 is not driven without bound), so the tip
+    moves by at most ``excite |e(0)|`` (while J_A is close to J), below the convergence band
+    ``1e-3 |e(0)|`` of :func:`~ptczd_cosim.metrics.convergence_time` for ``excite < 1e-3``
+    (default 5e-4). Fast sines give rates well above the damping ``mu`` of ``pinv(phi_dot)``
+    with a tip displacement that stays small; ``f`` must lie within the actuators' bandwidth
+    (the plant's tip rate must follow ``J phi_dot``), and has at least 8 samples in the
+    period of its fastest component. The IK sees the displacement as error and its
+    finite-time feedback corrects what the estimate predicts of it; the estimator reads the
+    measured (or commanded) rates, excitation included. A tracking reference, which excites
+    by itself, never opens the gate: the block is then bit for bit the one without excitation.
+
+    Measured (paper job, ``||J_A - J||_F / ||J||_F`` at the end of the run, without / with the
+    default excitation): ``ctr_point`` 0.31 / 1.9e-4, ``cdr_point`` 0.046 / 6.0e-5, the probe
+    at the start 0.033 / 0.043; t_conv unchanged within 0.03 s. On the pneumatic robot it does
+    not help (``pcr_point`` 0.21 with and without, at 1 to 10 Hz): there the shape lags its
+    equilibrium (a 4.1 Hz mode), so the tip rate is not ``J phi_dot`` at such frequencies.
+    """
+    e = U["r_d"] - U["r_a"]
+    amp = ca.if_else(pr.starting, P["excite"] * ca.norm_2(e) / n, X["exc_amp"])
+    rest = ca.logic_and(ca.dot(U["r_d_dot"], U["r_d_dot"]) <= REST_RATE**2,
+                        ca.logic_and(pr.controlling, ca.logic_not(pr.starting)))
+    col = ca.sqrt(ca.sum1(J * J)).T
+    # the lowest frequency, at most 1 / (16 h): every component has >= 8 samples per period
+    base = ca.fmin(P["excite_freq"], 1 / (EXCITE_SAMPLES * 2 * h))
+    dphi, rate = [], []
+    for i in range(n):
+        w = 2 * math.pi * base * 2.0 ** (i / n)
+        a = ca.fmin(amp / ca.fmax(col[i], 1e-300), ca.fabs(P["probe_delta"][i]))
+        dphi.append(a * (ca.sin(w * (t + h)) - ca.sin(w * t)))
+        rate.append(a * w * ca.cos(w * (t + h)))
+    on = ca.if_else(rest, 1, 0)
+    return on * ca.vertcat(*dphi), on * ca.vertcat(*rate), amp
 
 
 def _any(conds):
@@ -602,6 +690,7 @@ def _status_function(t, x, u, par, P, n: int, specific) -> ca.Function:
               for i in range(n)]),
         _any([P["phi_dot_min"] < 0, P["manip_min"] < 0, P["damping_max"] < 0]),
         ca.logic_or(P["probe_window"] < 0, P["probe_window"] >= 1),
+        _any([P["excite"] < 0, P["excite"] >= 1, P["excite_freq"] <= 0]),
     ]
     code = 0
     for k in reversed(range(len(checks))):
@@ -923,9 +1012,12 @@ def assemble(method: Method, params: SharedParams, m: int, n: int, substeps: int
     J_ctrl, extra_next, applied = method.estimator(ctx)
     phi, phi_dot_next = _ik_step(U, P, J_ctrl, phi_k, rdd, method.feedback(P, nu_c), h, dt,
                                  substeps)
+    dphi, exc_rate, exc_amp = _excitation(t, h, U, P, X, pr, J_ctrl, n)
+    phi = ca.fmin(ca.fmax(phi + dphi, P["phi_min"]), P["phi_max"])
+    phi_dot_next = phi_dot_next + exc_rate
     x_next = ca.vertcat(
-        _base_state_next(pr, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, applied, nu_c, m,
-                         n),
+        _base_state_next(pr, X, U, h, phi, phi_dot_next, phi_dot_k, J_ctrl, applied, nu_c,
+                         exc_amp, m, n),
         extra_next,
     )
     update = ca.Function("update", [t, h, x, u, par], [x_next], ["t", "h", "x", "u", "p"],

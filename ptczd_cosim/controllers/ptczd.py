@@ -86,6 +86,10 @@ class ControllerParams(SharedParams):
     phi_dot_min : float
         As in :class:`~ptczd_cosim.controllers.interface.SharedParams`; 0 here (no gate): the
         damped inverse needs none.
+    excite : float
+        As in :class:`~ptczd_cosim.controllers.interface.SharedParams`; 5e-4 here: while the
+        reference is at rest the block excites every actuator so that eq. (15) keeps learning
+        all of J (tip displacement at most 5e-4 of the initial error).
     """
 
     design_key = "ptczd"
@@ -94,6 +98,7 @@ class ControllerParams(SharedParams):
     nu_s: float = 1.0
     mu_rel: float = 0.01
     phi_dot_min: float = 0.0
+    excite: float = 5e-4
 
     def _check_own(self) -> None:
         check_p(self.p)
