@@ -5,12 +5,13 @@ leaves a truncated file under the final name nor destroys the file that was ther
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 __all__ = ["atomic_write", "atomic_write_text", "atomic_write_bytes", "check_output_file",
-           "check_output_dir", "failed_name"]
+           "check_output_dir", "failed_name", "unsafe_member"]
 
 #: permissions of written files (readable by everyone, as an ordinary ``open(..., "w")`` gives)
 FILE_MODE = 0o644
@@ -131,3 +132,16 @@ def failed_name(path: str | Path) -> Path:
     that an existing ``result.csv`` from a good run is never replaced by a failed one)."""
     path = Path(path)
     return path.with_name(f"{path.stem}.failed{path.suffix}")
+
+
+#: an archive member that extracts inside the target folder: no leading slash, no drive
+_SAFE_MEMBER = re.compile(r"^[^/\\][^:]*$")
+
+
+def unsafe_member(names) -> str | None:
+    """The first of the archive member ``names`` that would be written outside the folder it
+    is extracted into (an absolute name, a drive, a ``..`` part), or None."""
+    for name in names:
+        if not _SAFE_MEMBER.match(name) or ".." in Path(name).parts:
+            return name
+    return None

@@ -27,6 +27,7 @@ __all__ = [
     "ModelError",
     "ExportError",
     "FmuError",
+    "FmiCallError",
     "SimulationError",
     "SystemInputError",
     "AlgebraicLoopError",
@@ -78,6 +79,24 @@ class FmuError(PtczdError):
     causality, a binary matching its model description)."""
 
     exit_code = EXIT_INPUT
+
+
+class FmiCallError(FmuError):
+    """An FMI function answered worse than ``fmi2Warning`` (``fmi2Discard``, ``fmi2Error``,
+    ``fmi2Fatal``).
+
+    Attributes
+    ----------
+    function : str
+        The FMI function (``"fmi2SetReal"``).
+    status : int
+        The status it returned.
+    """
+
+    def __init__(self, function: str, status: int, message: str) -> None:
+        super().__init__(message)
+        self.function = function
+        self.status = status
 
 
 class SimulationError(PtczdError):

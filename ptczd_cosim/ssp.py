@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import re
 import shutil
 import tempfile
 import zipfile
@@ -33,7 +32,8 @@ from pathlib import Path
 
 from lxml import etree
 
-from ._io import atomic_write, atomic_write_bytes
+from ._io import atomic_write, atomic_write_bytes, unsafe_member
+from ._xml import parse_xml
 from .errors import ExportError, SystemInputError
 from .plants.registry import ROBOTS
 
@@ -516,32 +516,20 @@ def _number(path: Path | str, elem: etree._Element, attr: str, kind=float,
                                ) from None
 
 
-#: The one parser of SSP XML: no DTD, no entity expansion, no network access.
 def _parse_xml(path: Path, what: str, referenced_by: str = "") -> etree._Element:
-    """Parse the XML file ``path`` (an ``.ssd``/``.ssv``) into its root element.
+    """Parse the XML file ``path`` (an ``.ssd``/``.ssv``) into its root element
+    (:func:`ptczd_cosim._xml.parse_xml`: no DTD, no entities, no network).
 
     Raises
     ------
     SystemInputError
         For a missing file, XML that is not well formed (the message has the line), or a
-        document type declaration (DTDs and entities have no place in SSP files; refusing them
-        rules out entity expansion).
+        document type declaration.
     """
     via = f" ({referenced_by})" if referenced_by else ""
     if not path.is_file():
         raise SystemInputError(f"{path}: no such {what} file{via}")
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
-                             huge_tree=False)
-    try:
-        tree = etree.parse(str(path), parser)
-    except etree.XMLSyntaxError as exc:
-        raise SystemInputError(f"{path}: not well-formed XML{via}: {exc.msg}") from None
-    except OSError as exc:
-        raise SystemInputError(f"{path}: cannot be read{via}: {exc}") from None
-    if tree.docinfo.doctype or tree.docinfo.internalDTD is not None:
-        raise SystemInputError(f"{path}: has a document type declaration (<!DOCTYPE>); DTDs and "
-                               f"entities are not allowed in {what} files")
-    return tree.getroot()
+    return parse_xml(path, path, what, SystemInputError, via)
 
 
 def _parse_parameter_set(elem: etree._Element, path: Path | str = "") -> ParameterSet:
@@ -990,9 +978,6 @@ def with_component_bindings(s: SystemStructure, folder: str = "parameters") -> S
     return replace(s, components=comps, parameter_bindings=())
 
 
-_SAFE_MEMBER = re.compile(r"^[^/\\][^:]*$")
-
-
 @contextlib.contextmanager
 def open_system(path: str | Path) -> Iterator[tuple[SystemStructure, Path]]:
     """Open an ``.ssp`` archive or an ``.ssd`` file.
@@ -1014,10 +999,10 @@ def open_system(path: str | Path) -> Iterator[tuple[SystemStructure, Path]]:
     try:
         try:
             with zipfile.ZipFile(path) as zf:
-                for member in zf.namelist():
-                    if not _SAFE_MEMBER.match(member) or ".." in Path(member).parts:
-                        raise SystemInputError(f"{path}: unsafe member name {member!r} (it "
-                                               "would be written outside the archive's folder)")
+                member = unsafe_member(zf.namelist())
+                if member is not None:
+                    raise SystemInputError(f"{path}: unsafe member name {member!r} (it "
+                                           "would be written outside the archive's folder)")
                 zf.extractall(tmp)
         except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError) as exc:
             raise SystemInputError(f"{path}: a damaged archive: {exc}") from None

@@ -12,7 +12,7 @@ import pytest
 
 from ptczd_cosim.fmu.build import CATALOGUE, ensure_fmu
 from ptczd_cosim.master import simulate
-from ptczd_cosim.master.instances import read_fmu_info
+from ptczd_cosim.master.description import read_fmu_info
 from ptczd_cosim.master.wiring import CLOSED_LOOP_WIRING, compose, port_elements
 from ptczd_cosim.ssp import DefaultExperiment, write_ssp
 

@@ -494,7 +494,8 @@ def test_controller_accepts_the_ends_of_its_declared_ranges(fmu_dir):
 
     from ptczd_cosim.errors import FmuError
     from ptczd_cosim.fmu.build import ensure_fmu
-    from ptczd_cosim.master.instances import FmuInstance, read_fmu_info
+    from ptczd_cosim.master.description import read_fmu_info
+    from ptczd_cosim.master.instances import FmuInstance
 
     path = ensure_fmu("ptczd_controller", fmu_dir).path
     md = {v.name: v for v in read_model_description(str(path)).modelVariables}
@@ -509,7 +510,7 @@ def test_controller_accepts_the_ends_of_its_declared_ranges(fmu_dir):
         with FmuInstance("c", info) as inst:
             inst.initialize(0.0, 1.0, values)
             for k in range(3):
-                inst.fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+                inst.do_step(k * 1e-3, 1e-3)
     for name, value in (("p", 0.5), ("p", 1.0), ("t_conv", 0.0), ("nu_s", 0.0)):
         with pytest.raises(FmuError, match="expected a value in"):
             info.check_value(name, value)

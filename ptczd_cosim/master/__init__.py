@@ -12,7 +12,9 @@ step.
 * :mod:`.fastpath` -- the compiled runner executing the same plan in C;
 * :mod:`.layout` -- the runner's binary interface (C header and ctypes structure);
 * :mod:`.status` -- named FMI statuses and the record of a stop;
-* :mod:`.instances` -- FMU descriptions and instances (fmpy), FMI 2.0 or 3.0;
+* :mod:`.description` -- what the master reads from an FMU's model description;
+* :mod:`.instances` -- FMU instances (the shared library through ctypes), FMI 2.0 or 3.0;
+* :mod:`.unpack` -- an FMU extracted for loading;
 * :mod:`.wiring` -- a system structure from FMUs wired by port names.
 
 Submodules load on first use (importing this package does no work).

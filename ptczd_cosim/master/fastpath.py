@@ -1,9 +1,9 @@
 """The compiled fast path: ``runner.c`` built with gcc (cached), driven through ctypes.
 
 The runner receives the FMUs' function pointers (``fmi2GetReal``, ``fmi2SetReal``,
-``fmi2DoStep``, ``fmi2Get/SetFMUstate``, as loaded by fmpy), the connection table and the plan,
-and runs the fixed-step loop in C. Instances are still created, initialised and freed by
-:mod:`ptczd_cosim.master.instances` (fmpy). The struct it reads is laid out by
+``fmi2DoStep``, ``fmi2Get/SetFMUstate``, as :mod:`ptczd_cosim.master.instances` loaded them),
+the connection table and the plan, and runs the fixed-step loop in C. Instances are created,
+initialised and freed by :mod:`ptczd_cosim.master.instances`. The struct it reads is laid out by
 :mod:`ptczd_cosim.master.layout`, whose header is written next to the source at build time. The
 shared object is cached under ``$XDG_CACHE_HOME/ptczd-cosim/master`` by the hash of its source,
 header, flags and compiler version; an unchanged runner is never rebuilt. An FMI 3.0 component
@@ -280,7 +280,7 @@ class FastRunner:
     def free_states(self) -> None:
         """Free the FMU states saved for step retries."""
         for c, inst in enumerate(self.instances):
-            if self.states[c] and inst.fmu is not None:
+            if self.states[c] and inst.live:
                 st = ctypes.c_void_p(self.states[c])
                 inst.calls()["free_state"](ctypes.c_void_p(inst.component), ctypes.byref(st))
                 self.states[c] = None

@@ -1,4 +1,5 @@
-"""The Python engine: executes a :class:`~.plan.Plan` through fmpy's ctypes functions.
+"""The Python engine: executes a :class:`~.plan.Plan` through the FMUs' ctypes functions
+(:meth:`~.instances.FmuInstance.calls`).
 
 It is the reference of the compiled runner (``runner.c``): the same FMI calls and the same
 floating-point operations in the same order, behind the same interface (``init``, ``run``,
@@ -111,7 +112,7 @@ class PythonRunner:
     def free_states(self) -> None:
         """Free the FMU states saved for step retries."""
         for c, inst in enumerate(self.inst):
-            if self.have_state[c] and inst.fmu is not None:
+            if self.have_state[c] and inst.live:
                 self.calls[c]["free_state"](self.comp[c], ctypes.byref(self.states[c]))
                 self.have_state[c] = False
 

@@ -117,12 +117,6 @@ def progress_callback(progress: bool | Callable[[int, int], None], total: int):
     return None, (lambda: None)
 
 
-def _fmpy_version() -> str:
-    import fmpy
-
-    return str(fmpy.__version__)
-
-
 class Master:
     """A co-simulation system loaded once and run any number of times (a context manager).
 
@@ -402,7 +396,7 @@ class Master:
             try:
                 inst.reset()
                 inst.initialize(t0, self.stop_time, values.get(inst.name, {}))
-            except Exception as exc:  # fmpy raises FMICallException for a failed FMI call
+            except Exception as exc:  # FmiCallError for a failed FMI call, or an FMU's own
                 self._failure = StepFailure(
                     inst.name,
                     "initialisation",
@@ -491,7 +485,6 @@ class Master:
                 "ptczd_cosim": __version__,
                 "python": platform.python_version(),
                 "numpy": np.__version__,
-                "fmpy": _fmpy_version(),
             },
         }
         units = sysm.units()

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import FmuError, SystemInputError
 from ..ssp import Component, SystemStructure
-from .instances import REAL_TYPES, FmuInfo, read_fmu_info
+from .description import REAL_TYPES, FmuInfo, read_fmu_info
 from .plan import ComponentPorts, Link
 
 __all__ = ["System", "load_system", "apply_overrides", "check_connectors", "KIND_CAUSALITIES"]
@@ -148,18 +148,19 @@ def load_system(
     ports = []
     for k, c in enumerate(comps):
         info = infos[k]
-        ins = {ln.end[1]: info.variable(ln.end[1]).valueReference for ln in links if ln.end[0] == k}
+        ins = {ln.end[1]: info.variable(ln.end[1]).value_reference
+               for ln in links if ln.end[0] == k}
         outs: dict[str, int] = {}
         for ln in links:
             if ln.start[0] == k:
-                outs[ln.start[1]] = info.variable(ln.start[1]).valueReference
+                outs[ln.start[1]] = info.variable(ln.start[1]).value_reference
         for name in rec:
             comp, _, var = name.partition(".")
             if comp == c.name and var not in ins:
                 v = info.variable(var)
                 if v.type not in REAL_TYPES:
                     raise SystemInputError(f"{name}: only Real variables can be recorded")
-                outs[var] = v.valueReference
+                outs[var] = v.value_reference
         depends = {}
         for var in outs:
             v = info.variables[var]

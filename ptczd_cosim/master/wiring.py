@@ -23,7 +23,7 @@ from ..ssp import (
     ParameterSet,
     SystemStructure,
 )
-from .instances import FmuInfo, read_fmu_info
+from .description import FmuInfo, read_fmu_info
 
 __all__ = ["port_elements", "compose", "CLOSED_LOOP_WIRING"]
 

@@ -56,7 +56,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
     ValueError
         A parameter the system does not have (or cannot be set), a bad derived expression.
     """
-    from ..master.instances import read_fmu_info
+    from ..master.description import read_fmu_info
 
     ssd = spec.system_path
     structure, files, fmus = system_inputs(ssd, spec.fmu_dir)
