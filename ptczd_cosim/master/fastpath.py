@@ -6,8 +6,10 @@ the connection table and the plan, and runs the fixed-step loop in C. Instances 
 initialised and freed by :mod:`ptczd_cosim.master.instances`. The struct it reads is laid out by
 :mod:`ptczd_cosim.master.layout`, whose header is written next to the source at build time. The
 shared object is cached under ``$XDG_CACHE_HOME/ptczd-cosim/master`` by the hash of its source,
-header, flags and compiler version; an unchanged runner is never rebuilt. An FMI 3.0 component
-is called through ``fmi3_adapter.c`` (the FMI 2.0 argument lists over its fmi3 functions).
+header, flags and compiler version; an unchanged runner is never rebuilt, and the compiler's
+version is asked once per compiler file (so a run with a built runner starts no process). An
+FMI 3.0 component is called through ``fmi3_adapter.c`` (the FMI 2.0 argument lists over its fmi3
+functions).
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ import hashlib
 import json
 import os
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
@@ -82,6 +83,26 @@ def _cache_dir() -> Path:
     return Path(root) / "ptczd-cosim" / "master"
 
 
+def _compiler_version(cc: str) -> str:
+    """``cc --version``, remembered in the cache under the identity of the compiler's file (its
+    real path, size and modification time: an upgraded compiler is a new file), so that a run
+    whose runner is built already starts no process."""
+    real = os.path.realpath(cc)
+    st = os.stat(real)
+    identity = f"{real}\0{st.st_size}\0{st.st_mtime_ns}".encode()
+    stamp = _cache_dir() / f"compiler-{hashlib.sha256(identity).hexdigest()[:16]}.txt"
+    try:
+        return stamp.read_text(encoding="utf-8")
+    except OSError:
+        pass
+    import subprocess
+
+    version = subprocess.run([cc, "--version"], check=True, capture_output=True, text=True).stdout
+    stamp.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(stamp, version)
+    return version
+
+
 def build_library(source: Path, stem: str) -> Path:
     """Compile a C file that includes the runner's layout header into a shared object.
 
@@ -101,7 +122,7 @@ def build_library(source: Path, stem: str) -> Path:
     cc = _compiler()
     if cc is None:
         raise ExportError("the fast path needs a C compiler (gcc, or $CC); none found")
-    version = subprocess.run([cc, "--version"], check=True, capture_output=True, text=True).stdout
+    version = _compiler_version(cc)
     code = Path(source).read_bytes()
     header = c_header().encode()
     key = hashlib.sha256(
@@ -110,6 +131,8 @@ def build_library(source: Path, stem: str) -> Path:
     out = _cache_dir() / f"{stem}-{key}.so"
     if out.exists():
         return out
+    import subprocess
+
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / HEADER_NAME).write_bytes(header)
