@@ -80,6 +80,37 @@ def test_core_source_never_imports_fmpy_or_matplotlib():
     assert offenders == {}, f"core modules that import {FORBIDDEN_IN_CORE}: {offenders}"
 
 
+#: What running a system must not load: fmpy (the master loads FMUs itself), CasADi (the models'
+#: symbolic side), and the plotting and scientific libraries no run step needs.
+FORBIDDEN_IN_RUN = ("fmpy", "casadi", "matplotlib", "scipy", "pandas")
+
+
+@pytest.mark.parametrize("engine", ["fast", "python"])
+def test_running_a_system_loads_neither_fmpy_nor_casadi(engine, fmus, tmp_path):
+    """``ptczd-cosim run`` of a two-FMU system in a fresh interpreter, through ``main`` as the
+    command runs it; after the run (result written) none of :data:`FORBIDDEN_IN_RUN` may be in
+    ``sys.modules``, and the run itself completed."""
+    from support.blocks import make_ssp
+
+    ssp = make_ssp(tmp_path / "pair.ssp", fmus,
+                   [("src", "ramp", [("y", "output")]),
+                    ("i", "integrator", [("u", "input"), ("y", "output")])],
+                   [("src", "y", "i", "u")], start_time=0.0, stop_time=0.1, step=0.01)
+    out = tmp_path / "r.npz"
+    script = textwrap.dedent(f"""
+        import json, sys
+        from ptczd_cosim.cli import main
+        code = main(["run", {str(ssp)!r}, "--out", {str(out)!r}, "--no-progress",
+                     "--engine", {engine!r}])
+        print(json.dumps([code, sorted(m for m in {FORBIDDEN_IN_RUN!r} if m in sys.modules)]))
+    """)
+    done = subprocess.run([sys.executable, "-c", script], cwd=REPO, check=True,
+                          capture_output=True, text=True)
+    code, loaded = json.loads(done.stdout.splitlines()[-1])
+    assert code == 0 and out.exists(), done.stderr
+    assert loaded == [], f"running a system loads {loaded}"
+
+
 def test_package_has_no_import_cycle():
     found = cycles(import_graph(PACKAGE))
     assert found == [], "import cycles (lazy imports count): " + "; ".join(

@@ -294,7 +294,9 @@ class _Reader:
     def outputs(self, fmi3: bool, variables: list[FmuVariable]) -> list[tuple]:
         """(output variable, dependencies or None) of ``ModelStructure``."""
         if fmi3:
-            by_vr = {v.value_reference: v for v in variables}
+            by_vr: dict[int, FmuVariable] = {}
+            for v in variables:  # an alias (listed after its variable) names the same one
+                by_vr.setdefault(v.value_reference, v)
             elems = self.root.findall("ModelStructure/Output")
             key, lookup = "valueReference", by_vr.get
         else:
