@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -82,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
     under :func:`~ptczd_cosim._io.failed_name` of ``--out``; an existing ``--out`` is left as it
     is); bad arguments and input raise (exit status 2, one line, by :func:`ptczd_cosim.cli.main`).
     """
+    # A run does no linear algebra: numpy's BLAS need not start its thread pool when numpy is
+    # loaded (on 2 cores a third of numpy's import time); a value the user set is kept.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from .._io import check_output_file, failed_name
     from ..errors import InputError
     from .simulation import simulate
