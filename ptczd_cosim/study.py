@@ -162,7 +162,7 @@ def system_inputs(ssd: str | Path, fmu_dir: str | Path | None = None
     ValueError
         If the SSD or an FMU does not exist.
     """
-    from .master.instances import file_sha256
+    from .master.description import file_sha256
     from .ssp import read_ssd
 
     ssd = Path(ssd)
