@@ -105,6 +105,10 @@ def main(argv: list[str] | None = None) -> int:
         # the fast path's library, the page cache) for both
         env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         env["PYTHONPYCACHEPREFIX"] = f"{tmp}/pycache"
+        # the same numpy start for both: `ptczd-cosim run` sets one BLAS thread (it does no
+        # linear algebra), and so does the libcosim script's process here (it uses numpy only
+        # to save its samples), so the setting does not count for either side
+        env["OPENBLAS_NUM_THREADS"] = "1"
         timed(ours_cmd, env)
         timed(lib_cmd, env)
         ours, lib, ratios, cpu_ratios = [], [], [], []
