@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from pathlib import Path
@@ -86,9 +87,17 @@ def run(args: argparse.Namespace) -> int:
     # A run does no linear algebra: numpy's BLAS need not start its thread pool when numpy is
     # loaded (on 2 cores a third of numpy's import time); a value the user set is kept.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from .._io import check_output_file, failed_name
-    from ..errors import InputError
-    from .simulation import simulate
+    # Importing the engine and numpy creates tens of thousands of objects and no garbage: the
+    # cyclic collector, which would scan them again and again while they load, is held off
+    # until they are loaded and then told to leave them out of later collections (gc.freeze).
+    gc.disable()
+    try:
+        from .._io import check_output_file, failed_name
+        from ..errors import InputError
+        from .simulation import simulate
+    finally:
+        gc.freeze()
+        gc.enable()
 
     rates = {}
     for item in args.rate:
