@@ -15,8 +15,16 @@ Conventions (used by :mod:`ptczd_cosim.fmu` to generate the FMI 2.0 and 3.0 wrap
 * ``update(t, h, x, u, p) -> x_next`` advances the state from ``t`` to ``t + h`` with the inputs
   held at their values at ``t`` (zero-order hold, FMI 2.0 CS semantics). ``h`` may vary from step
   to step; a block with an internal integrator divides ``h`` into a fixed number of sub-steps.
-* ``derivative(t, x, u, p) -> dx/dt`` (optional) is the continuous-time form of a block whose
+* ``derivative(t, x, u, p) -> dx_c/dt`` (optional) is the continuous-time form of a block whose
   ``update`` integrates it (a plant's actuator ODE); the FMUs then also offer Model Exchange.
+  Its continuous states ``x_c`` are the first ``n_c`` entries of the state, ``n_c`` the size of
+  its result (all of them for a block whose every state is integrated); the others are held
+  by the FMU between evaluations.
+* ``continuous_output(t, x, u, p) -> (y, x_kept)`` (optional, with ``derivative``) gives the
+  outputs of the continuous-time form where they are not ``output``: a plant whose outputs are
+  solved at the present continuous state and inputs (a quasi-static rod) rather than read from
+  a state the update keeps. ``x_kept`` is the state with its entries after ``x_c`` replaced
+  (the solution kept as the warm start of the next evaluation); ``x_c`` is returned unchanged.
 * ``status(t, x, u, p) -> code`` (optional) returns 0 when the inputs and state are admissible
   and ``k >= 1`` to report ``status_messages[k - 1]``; the FMU answers ``fmi2Error`` with that
   message, and :meth:`Block.simulate` raises :class:`~ptczd_cosim.errors.ModelError`.
@@ -167,6 +175,7 @@ class Block:
     default_stop: float = 10.0
     metadata: Mapping[str, object] = field(default_factory=dict)
     derivative: ca.Function | None = None
+    continuous_output: ca.Function | None = None
 
     def __post_init__(self) -> None:
         if not _ID_RE.match(self.name):
@@ -182,7 +191,21 @@ class Block:
         if self.status is not None:
             self._check_sig(self.status, [1, nx, nu, np_], [1], "status(t, x, u, p)")
         if self.derivative is not None:
-            self._check_sig(self.derivative, [1, nx, nu, np_], [nx], "derivative(t, x, u, p)")
+            nc = self.derivative.numel_out(0) if self.derivative.n_out() == 1 else -1
+            if not 0 < nc <= nx:
+                raise ValueError(
+                    f"block {self.name!r}: derivative(t, x, u, p) gives {nc} entries; expected "
+                    f"the derivatives of the first 1 .. {nx} states"
+                )
+            self._check_sig(self.derivative, [1, nx, nu, np_], [nc], "derivative(t, x, u, p)")
+        if self.continuous_output is not None:
+            if self.derivative is None:
+                raise ValueError(
+                    f"block {self.name!r}: continuous_output without derivative (it belongs to "
+                    "the continuous-time form)"
+                )
+            self._check_sig(self.continuous_output, [1, nx, nu, np_], [ny, nx],
+                            "continuous_output(t, x, u, p)")
         if not (self.default_step > 0 and self.default_stop > 0):
             raise ValueError(
                 f"block {self.name!r}: default_step {self.default_step} and default_stop "
@@ -202,6 +225,12 @@ class Block:
     @property
     def n_state(self) -> int:
         return len(self.state_names)
+
+    @property
+    def n_continuous(self) -> int:
+        """Number of continuous states (the leading entries of the state; 0 without a
+        continuous-time form)."""
+        return 0 if self.derivative is None else self.derivative.numel_out(0)
 
     @property
     def input_names(self) -> tuple[str, ...]:

@@ -8,8 +8,11 @@ it is what the build cache compares, and the FMU's GUID is derived from it.
 The generated functions are ``<id>_init``, ``<id>_output``, ``<id>_update`` and, when they
 exist, ``<id>_status``, ``<id>_jac`` (dense ``d output / d u``, for the directional derivatives
 of Co-Simulation) and, for a block with a continuous-time form (``Block.derivative``, Model
-Exchange), ``<id>_deriv`` (``dx/dt``) and ``<id>_me_fwd`` (``J s``, the forward product of
-CasADi's algorithmic differentiation with ``J = d [dx/dt; y] / d [x; u]``; no dense Jacobian,
+Exchange), ``<id>_deriv`` (``dx_c/dt`` of the continuous states ``x_c``, the leading
+``Block.n_continuous`` entries of the state), ``<id>_me_output`` (for a block with
+``Block.continuous_output``: the outputs solved at the present ``(x_c, u)`` and the state that
+keeps the solution) and ``<id>_me_fwd`` (``J s``, the forward product of
+CasADi's algorithmic differentiation with ``J = d [dx_c/dt; y] / d [x_c; u]``; no dense Jacobian,
 whose code would grow with every output's second derivatives);
 CasADi's internal symbols carry the ``<id>_`` prefix too, and all of them are hidden in the
 binary.
@@ -208,11 +211,12 @@ class ContinuousStructure:
     Attributes
     ----------
     state_names : tuple of str
-        The continuous states, in the order of the block state.
+        The continuous states ``x`` (the first ``n_x`` of the block state), in its order.
     derivative_dependencies : numpy.ndarray of bool, shape (n_x, n_x + n_u)
         ``d (dx/dt) / d [x; u]``.
     output_dependencies : numpy.ndarray of bool, shape (n_y, n_x + n_u)
-        ``d y / d [x; u]``.
+        ``d y / d [x; u]`` of the Model Exchange outputs, with the Co-Simulation outputs'
+        dependencies on the inputs added (one model structure serves both interfaces).
     initial_state_dependencies : numpy.ndarray of bool, shape (n_x, n_u + n_p)
         ``x0 = init(p)`` on ``[u; p]``.
     initial_derivative_dependencies : numpy.ndarray of bool, shape (n_x, n_u + n_p)
@@ -272,9 +276,20 @@ def _call_flat(f: ca.Function, args: list[ca.MX]) -> ca.MX:
     return ca.densify(ca.reshape(out, out.numel(), 1))
 
 
+def _call_flat_all(f: ca.Function, args: list[ca.MX]) -> list[ca.MX]:
+    """Every output of ``f`` at ``args``, each flat and dense."""
+    shaped = [ca.reshape(a, f.size1_in(i), f.size2_in(i)) for i, a in enumerate(args)]
+    return [ca.densify(ca.reshape(o, o.numel(), 1)) for o in f.call(shaped)]
+
+
 def _named(name: str, args: list[ca.MX], out: ca.MX, names_in: list[str], name_out: str,
            expand: bool) -> ca.Function:
-    f = ca.Function(name, args, [out], names_in, [name_out])
+    return _named_all(name, args, [out], names_in, [name_out], expand)
+
+
+def _named_all(name: str, args: list[ca.MX], outs: list[ca.MX], names_in: list[str],
+               names_out: list[str], expand: bool) -> ca.Function:
+    f = ca.Function(name, args, outs, names_in, names_out)
     if expand:
         try:
             f = f.expand()
@@ -320,22 +335,45 @@ def _block_functions(block: Block, expand: bool):
     init_dep = _pattern(y0, known)
     continuous = None
     if block.derivative is not None:
-        dx = _call_flat(block.derivative, [t, x, u, p])
-        fns.append(_named(f"{pre}_deriv", [t, x, u, p], dx, ["t", "x", "u", "p"], "dx_dt",
+        # the continuous states x_c lead the state; the rest (held between evaluations) is a
+        # second symbol, so that the Jacobian is taken with respect to x_c alone
+        nxc = block.n_continuous
+        xc = ca.MX.sym("x", nxc)
+        xm = xc if nxc == block.n_state else ca.vertcat(xc, ca.MX.sym("x_held",
+                                                                      block.n_state - nxc))
+        dx = _call_flat(block.derivative, [t, xm, u, p])
+        fns.append(_named(f"{pre}_deriv", [t, xm, u, p], dx, ["t", "x", "u", "p"], "dx_dt",
                           expand))
-        rows, cols = ca.vertcat(dx, y), ca.vertcat(x, u)
+        if block.continuous_output is None:
+            y_me = _call_flat(block.output, [t, xm, u, p])
+        else:
+            # outputs solved at the present (x_c, u), and the state kept for the next solve
+            y_me, x_kept = _call_flat_all(block.continuous_output, [t, xm, u, p])
+            fns.append(_named_all(f"{pre}_me_output", [t, xm, u, p], [y_me, x_kept],
+                                  ["t", "x", "u", "p"], ["y", "x_kept"], expand))
+            # one model structure serves both interfaces: the initial outputs may depend on
+            # what either interface's outputs depend on
+            y0_me = _call_flat_all(block.continuous_output, [t, x_init, u, p])[0]
+            init_dep = init_dep | _pattern(y0_me, known)
+        rows, cols = ca.vertcat(dx, y_me), ca.vertcat(xc, u)
         seed = type(rows).sym("seed", cols.numel())
         # forward mode only: the reverse sweep would add as much code again (for the CTR, 2.3 MB
         # of C over 0.9 MB); the wrapper forms J^T w from forward sweeps over the knowns
-        fns.append(_named(f"{pre}_me_fwd", [t, x, u, p, seed],
+        fns.append(_named(f"{pre}_me_fwd", [t, xm, u, p, seed],
                           ca.densify(ca.jtimes(rows, cols, seed)),
                           ["t", "x", "u", "p", "seed"], "jac_seed", expand))
+        # the outputs' dependencies on the inputs: those of either interface (the
+        # Co-Simulation outputs of a solved rod see a load one step late, its Model Exchange
+        # outputs at once)
+        out_dep = _pattern(y_me, cols)
+        out_dep[:, nxc:] |= feed
         continuous = ContinuousStructure(
-            state_names=tuple(block.state_names),
+            state_names=tuple(block.state_names[:nxc]),
             derivative_dependencies=_pattern(dx, cols),
-            output_dependencies=_pattern(y, cols),
-            initial_state_dependencies=_pattern(x_init, known),
-            initial_derivative_dependencies=_pattern(ca.substitute(dx, x, x_init), known),
+            output_dependencies=out_dep,
+            initial_state_dependencies=_pattern(x_init[:nxc], known),
+            initial_derivative_dependencies=_pattern(
+                _call_flat(block.derivative, [t, x_init, u, p]), known),
         )
     return fns, feed, init_dep, _tunable(block), continuous
 
@@ -415,14 +453,16 @@ def _config_header(block: Block, guid: str, fns: list[ca.Function], has_jac: boo
         f"#define FN_UPDATE {pre}_update\n",
         f"#define FN_STATUS {pre}_status\n",
         f"#define FN_JAC {pre}_jac\n",
-        # Model Exchange: every state is a continuous state (Block.derivative)
+        # Model Exchange: the leading NXC states are continuous (Block.derivative); with
+        # HAS_ME_OUTPUT its outputs come from FN_ME_OUTPUT, which also updates the other states
         f"#define HAS_ME {int(block.derivative is not None)}\n",
-        f"#define NXC {block.n_state if block.derivative is not None else 0}\n",
+        f"#define NXC {block.n_continuous}\n",
+        f"#define HAS_ME_OUTPUT {int(block.continuous_output is not None)}\n",
         f"#define FN_DERIV {pre}_deriv\n",
+        f"#define FN_ME_OUTPUT {pre}_me_output\n",
         f"#define FN_ME_FWD {pre}_me_fwd\n\n",
         # nominal magnitude of each continuous state: 1 (the states carry no scale of their own)
-        _c_array("double", "X_NOMINAL",
-                 ["1.0"] * (block.n_state if block.derivative is not None else 0)),
+        _c_array("double", "X_NOMINAL", ["1.0"] * block.n_continuous),
         _c_array("double", "U_START", [_c_double(v.start) for v in block.inputs]),
         _c_array("double", "U_MIN", u_lo),
         _c_array("double", "U_MAX", u_hi),

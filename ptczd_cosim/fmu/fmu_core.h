@@ -18,7 +18,11 @@
  * [VR_X0, VR_X0+NXC) and their derivatives [VR_DX0, VR_DX0+NXC).
  *
  * Model Exchange is event-free: no event indicators, no time events, no discrete states; the
- * block's status check (an admissibility condition) answers Error as in Co-Simulation.
+ * block's status check (an admissibility condition) answers Error as in Co-Simulation. The
+ * continuous states are the leading NXC entries of the block state; a block whose outputs are
+ * solved at the present continuous state and inputs (HAS_ME_OUTPUT: a quasi-static rod) keeps
+ * the last solution in the entries after them, as the warm start of the next solve (it changes
+ * no continuous state and no result beyond the solver's tolerance).
  */
 
 #ifndef FMU_CORE_H
@@ -286,20 +290,44 @@ static Status check_status(Instance *m) {
     return ST_OK;
 }
 
+/* Model Exchange outputs solved at the present (t, x_c, u, p) (HAS_ME_OUTPUT) into y; the
+   states after the continuous ones take what the solve keeps (its warm start for the next one),
+   so that the status check that follows sees this solve. */
+static Status me_outputs(Instance *m, double *y) {
+#if HAS_ME_OUTPUT
+    double t = m->s.t;
+    bind_txup(m, &t);
+    m->res[0] = y;
+    m->res[1] = m->xtmp;
+    if (FN_ME_OUTPUT(m->arg, m->res, m->iw, m->w, 0)) return fail(m, "output(): ", "evaluation error");
+    if (!all_finite(m->xtmp, NX)) return fail(m, "output(): ", "the kept solution is not finite");
+    memcpy(m->s.x + NXC, m->xtmp + NXC, sizeof(double) * (NX - NXC));
+#else
+    (void)m;
+    (void)y;
+#endif
+    return ST_OK;
+}
+
 /* Check the status and compute the outputs at the current (t, x, u, p), once per change. */
 static Status refresh(Instance *m) {
     double t = m->s.t;
     double ytmp[NY + 1];
     char buf[160];
     Status st;
+    int solved = HAS_ME_OUTPUT && m->kind == K_ME;
     if (m->s.y_valid) return ST_OK;
     st = prepare(m);
     if (st != ST_OK) return st;
+    if (solved) {
+        st = me_outputs(m, ytmp);
+        if (st != ST_OK) return st;
+    }
     st = check_status(m);
     if (st != ST_OK) return st;
     bind_txup(m, &t);
     m->res[0] = ytmp;
-    if (FN_OUTPUT(m->arg, m->res, m->iw, m->w, 0)) return fail(m, "output(): ", "evaluation error");
+    if (!solved && FN_OUTPUT(m->arg, m->res, m->iw, m->w, 0)) return fail(m, "output(): ", "evaluation error");
     if (!all_finite(ytmp, NY)) {
         int i;
         for (i = 0; i < NY && isfinite(ytmp[i]); i++) {}
