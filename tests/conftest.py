@@ -66,6 +66,15 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def cosserat_fmu(fmu_dir) -> Path:
+    """The Cosserat plant's FMI 2.0 FMU in :func:`fmu_dir` (its sources are generated once per
+    session to check the cache: ~15 s for this plant)."""
+    from ptczd_cosim.fmu.build import ensure_fmu
+
+    return ensure_fmu("cdr_cosserat_plant", fmu_dir).path
+
+
+@pytest.fixture(scope="session")
 def project_models(fmu_dir) -> Path:
     """A copy of the checkout's ``models/`` next to :func:`fmu_dir`, with every FMU its
     systems use built, so the scenarios run without writing into the checkout."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -325,13 +326,6 @@ H_FMU = 1e-3
 N_FMU = 6
 
 
-@pytest.fixture(scope="session")
-def cosserat_fmu(fmu_dir):
-    from ptczd_cosim.fmu.build import ensure_fmu
-
-    return ensure_fmu("cdr_cosserat_plant", fmu_dir).path
-
-
 @pytest.mark.slow
 def test_fmu_runs_in_fmpy_like_the_block_and_a_push_moves_the_tip(cosserat_fmu, plant):
     from fmpy import simulate_fmu
@@ -507,3 +501,56 @@ def test_kept_linearisation_gives_the_equilibrium_of_a_new_one_in_every_step(pla
     # the first step holds phi0 (at rest: both accelerations exactly 0)
     assert np.all(diff[scale == 0] == 0)
     assert np.all(diff[scale > 0] < KEPT_JACOBIAN_REL_TOL * scale[scale > 0])
+
+
+# ---------------------------------------------------------------------- Model Exchange
+def test_model_exchange_form_is_the_actuators_and_the_rod_solved_at_the_present_loads(plant):
+    """The continuous states are the actuator states, whose derivative is the actuators' own
+    right-hand side (the rod's tensions do not act back on the motors); the Model Exchange
+    outputs are the rod solved at the present actuator state and loads (the Co-Simulation
+    outputs see a load one step late), compared with the model solved from the straight rod."""
+    from ptczd_cosim.plants.actuators import actuator_dynamics
+
+    block = plant.block
+    nxa = 5 * PRM.n_tendons
+    assert block.n_continuous == nxa
+    x_all = block.init(block.default_parameters())
+    held = ca.MX.sym("held", block.n_state - nxa)
+    xa_s, u_s = ca.MX.sym("xa", nxa), ca.MX.sym("u", len(block.inputs))
+    p = block.default_parameters()
+    dx = block.derivative(0.0, ca.vertcat(xa_s, held), u_s, p)
+    assert ca.jacobian_sparsity(dx, held).nnz() == 0  # no feedback from the rod
+    rng = np.random.default_rng(3)
+    xa = np.asarray(x_all, dtype=float).ravel()[:nxa] + 1e-4 * rng.standard_normal(nxa)
+    u = _inputs(block, **{"phi_cmd[1]": 2e-3, "phi_cmd[4]": -1e-3, "f_tip[1]": 0.02,
+                          "f_push[2]": -0.03, "gravity": 1.0, "m_load": 2e-3})
+    x = np.asarray(x_all, dtype=float).ravel().copy()
+    x[:nxa] = xa
+    np.testing.assert_array_equal(
+        np.asarray(block.derivative(0.0, x, u, p), dtype=float).ravel(),
+        np.asarray(actuator_dynamics(plant.actuators, ca.DM(xa), ca.DM(u[:6])),
+                   dtype=float).ravel())
+
+    y, x_kept = (np.asarray(v, dtype=float).ravel() for v in block.continuous_output(0.0, x, u, p))
+    pi = {name: i for i, name in enumerate(block.parameter_names)}
+    g = p[[pi["g[1]"], pi["g[2]"], pi["g[3]"]]]
+    loads = np.r_[[0.02, 0, 0] + 2e-3 * g, [0, -0.03, 0], p[pi["s_push"]], p[pi["mu"]] * g]
+    phi, phi_dot = xa[:6], xa[6:12]
+    r, jac, z, res, _, _ = cc.build_cosserat().tip_displacement(phi, loads, np.zeros(12),
+                                                                phi_dot)
+    out = dict(zip(block.output_names, y, strict=True))
+    assert float(res) < cc.RESIDUAL_TOL and out["residual"] < cc.RESIDUAL_TOL
+    assert np.max(np.abs([out[f"r_a[{i + 1}]"] - float(r[i]) for i in range(3)])) < WIRING_TOL
+    j_out = np.array([[out[f"J[{i + 1},{k + 1}]"] for k in range(6)] for i in range(3)])
+    # the Jacobian of this very state (not a kept one): a fresh linearisation's agreement
+    assert np.allclose(j_out, np.asarray(jac, dtype=float), rtol=FRESH_JACOBIAN_REL_TOL,
+                       atol=1e-12)
+    tau = np.array([out[f"tau[{i + 1}]"] for i in range(6)])
+    assert np.allclose(tau, np.asarray(z, dtype=float).ravel()[6:], rtol=1e-9, atol=1e-9)
+    # the kept state: the actuators unchanged, this solution as the next warm start
+    np.testing.assert_array_equal(x_kept[:nxa], xa)
+    z_at = block.state_names.index("w0[1]")
+    assert np.allclose(x_kept[z_at:z_at + 12], np.asarray(z, dtype=float).ravel(), rtol=1e-9,
+                       atol=1e-12)
+    again = np.asarray(block.continuous_output(0.0, x_kept, u, p)[0], dtype=float).ravel()
+    assert np.max(np.abs(again[:3] - y[:3])) < WIRING_TOL

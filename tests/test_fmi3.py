@@ -8,8 +8,9 @@ with FMI 2.0 and with FMI 3.0 components.
 
 The default selection builds the FMI 3.0 FMUs of the small master test blocks, of a damped
 oscillator (a block with a continuous-time form, integrated by the plants' RK4 step) and of the
-sensor, and uses the session's FMI 2.0 CDR plant; the FMI 3.0 plants and the rest of the
-catalogue are checked under ``-m slow``.
+sensor, and uses the session's FMI 2.0 CDR plant; the FMI 3.0 plants (the Cosserat plant's Model
+Exchange, whose outputs solve the rod, among them) and the rest of the catalogue are checked
+under ``-m slow``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 from support.blocks import BUILDERS, make_ssp
+from test_cdr_cosserat import KEPT_JACOBIAN_REL_TOL
 
 from ptczd_cosim.blocks.base import Block, Variable, vector_variables
 from ptczd_cosim.fmu import export_fmu
@@ -45,6 +47,16 @@ TOL_TIP_ME = 1e-5
 #: The oscillator under CVODE (rtol 1e-10) against its RK4 step (h |lambda| = 0.02 per
 #: sub-step): RK4's global error ~ (h |lambda|)^4 / 120 ~ 1e-9 of the unit response.
 TOL_OSCILLATOR_ME = 1e-8
+#: The Cosserat plant's tip under Model Exchange (the rod solved by Newton at the present
+#: actuator state) against Co-Simulation (solved by chord steps on a kept linearisation, or
+#: Newton, to the same residual tolerance): the actuator integration as above, plus the two
+#: solves' residuals (<= RESIDUAL_TOL = 1e-9 N) times the tip compliance (~2 m/N), ~2e-9 m
+#: (test_cdr_cosserat.CHORD_TIP_TOL bounds it by 1e-8 m): the same 1e-5 m holds.
+#: Its Jacobian output J is, in Co-Simulation, that of the last linearisation, within
+#: relin_phi of the present state, and under Model Exchange that of the present state: they
+#: differ by the kept Jacobian's error (test_cdr_cosserat.KEPT_JACOBIAN_REL_TOL, 2e-3 of
+#: max |J|).
+TOL_JACOBIAN_ME_COSSERAT = KEPT_JACOBIAN_REL_TOL
 #: FMU directional derivatives against CasADi's Jacobian evaluated in Python: the same
 #: expression graph, evaluated by generated C and by CasADi's virtual machine (last-bit
 #: differences of libm calls only).
@@ -55,7 +67,7 @@ STOP = 1.0
 
 DEFAULT_FMUS = ["sensor"]
 OTHER_FMUS = sorted(set(CATALOGUE) - set(DEFAULT_FMUS))
-PLANTS_ME = ["cdr_plant", "ctr_plant"]
+PLANTS_ME = ["cdr_plant", "ctr_plant", "cdr_cosserat_plant"]
 
 
 def oscillator_block() -> Block:
@@ -175,29 +187,35 @@ def test_fmi3_cs_equals_fmi2_cs_rest_of_catalogue(project3, fmu_dir, name):
 
 # ---------------------------------------------------------------------------------- Model Exchange
 
-def _me_against_cs(paths, outputs, tol):
+def _me_against_cs(paths, outputs, tol, relative=(), rtol=0.0):
     """Model Exchange under CVODE against Co-Simulation (FMI 2.0), at t = STOP, for each archive
-    in ``paths``; returns the largest difference."""
+    in ``paths``: ``outputs`` within ``tol``, ``relative`` within ``rtol`` of their largest
+    magnitude; returns the largest difference of ``outputs``."""
     start = _step_input(paths[0])
     cs = _cs(paths[0], start)
     end_cs = np.array([cs[n][-1] for n in outputs])
+    rel_cs = np.array([cs[n][-1] for n in relative])
     assert cs["time"][-1] == pytest.approx(STOP)
     worst = 0.0
     for path in paths:
         me = simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode",
                           relative_tolerance=1e-10, stop_time=STOP, start_values=start,
-                          output_interval=1e-3, output=list(outputs))
+                          output_interval=1e-3, output=[*outputs, *relative])
         assert me["time"][-1] == pytest.approx(STOP)
         end_me = np.array([me[n][-1] for n in outputs])
         worst = max(worst, float(np.max(np.abs(end_me - end_cs))))
         # the step moved the outputs (the comparison is not between two systems at rest):
         # by 1 mm (oscillator), 13 mm (CDR tip), 35 um (CTR tip, 1 mrad on tube 1)
         assert np.max(np.abs(end_me - np.array([cs[n][0] for n in outputs]))) > 1e-5
+        if relative:
+            rel_me = np.array([me[n][-1] for n in relative])
+            assert np.max(np.abs(rel_me - rel_cs)) <= rtol * np.max(np.abs(rel_cs))
     assert worst <= tol
     return worst
 
 
 TIP = ("r_a[1]", "r_a[2]", "r_a[3]")
+JACOBIAN_CDR = tuple(f"J[{i + 1},{k + 1}]" for i in range(3) for k in range(6))
 
 
 def test_model_exchange_under_cvode_matches_co_simulation(project3, fmu_dir):
@@ -209,12 +227,56 @@ def test_model_exchange_under_cvode_matches_co_simulation(project3, fmu_dir):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PLANTS_ME)
 def test_model_exchange_matches_co_simulation_plants_both_versions(project3, fmu_dir, name):
-    _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME)
+    if name == "cdr_cosserat_plant":
+        _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME, JACOBIAN_CDR,
+                       TOL_JACOBIAN_ME_COSSERAT)
+    else:
+        _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME)
 
 
-def test_cosserat_plant_is_co_simulation_only():
-    block = CATALOGUE["cdr_cosserat_plant"].block()
-    assert block.derivative is None  # the rod's solution is algebraic state, not an ODE
+#: the transient check of the Cosserat plant (its Model Exchange run to STOP takes ~30 s)
+STOP_TRANSIENT = 0.05
+
+
+def test_cosserat_model_exchange_follows_co_simulation_in_a_transient(cosserat_fmu):
+    """The Cosserat plant's FMI 2.0 archive under CVODE against Co-Simulation along the first
+    50 ms of a 1 mm step on tendon 1, mid-motion: the step comes at the second communication
+    point (1 ms), where the Co-Simulation drives leave their first-step hold, so both interfaces
+    see the same command and differ by their integration (RK4 against CVODE, TOL_TIP_ME's
+    derivation; measured 1.1e-8 m on a 10 mm motion) and the rod's solves (~2e-9 m)."""
+    path = cosserat_fmu
+    md = read_model_description(str(path))
+    inputs = [v for v in md.modelVariables if v.causality == "input"]
+    times = [0.0, 1e-3, 1e-3, STOP]
+    signal = np.zeros(len(times), dtype=[("time", float)] + [(v.name, float) for v in inputs])
+    signal["time"] = times
+    for v in inputs:
+        signal[v.name] = float(v.start)
+    signal["phi_cmd[1]"][2:] += STEP
+    runs = [simulate_fmu(str(path), fmi_type=kind, stop_time=STOP_TRANSIENT, input=signal,
+                         output_interval=1e-3, output=list(TIP),
+                         **({"solver": "CVode", "relative_tolerance": 1e-10}
+                            if kind == "ModelExchange" else {}))
+            for kind in ("CoSimulation", "ModelExchange")]
+    cs, me = (np.array([r[n][-1] for n in TIP]) for r in runs)
+    assert runs[1]["time"][-1] == runs[0]["time"][-1] == pytest.approx(STOP_TRANSIENT)
+    moved = np.max(np.abs(cs - np.array([runs[0][n][0] for n in TIP])))
+    assert moved > 1e-3  # mid-motion: the tip has moved by millimetres
+    assert np.max(np.abs(me - cs)) <= TOL_TIP_ME
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PLANTS_ME)
+def test_plant_archives_with_model_exchange_validate(project3, fmu_dir, name):
+    """Both archives of every plant with Model Exchange pass fmpy's validation and declare the
+    block's continuous states (the Cosserat plant's: its actuator states alone) as theirs."""
+    block = CATALOGUE[name].block()
+    for path in _pair(project3, fmu_dir, name):
+        assert validate_fmu(str(path)) == []
+        md = read_model_description(str(path))
+        assert md.modelExchange is not None and md.coSimulation is not None
+        states = [v.name for v in md.modelVariables if v.name.startswith("state.")]
+        assert states == [f"state.{s}" for s in block.state_names[:block.n_continuous]]
 
 
 def _me_instance(cls, path, tmp_path):
@@ -225,10 +287,18 @@ def _me_instance(cls, path, tmp_path):
     return md, fmu
 
 
+#: The Cosserat plant's outputs solve the rod by Newton (to 1e-12 in the residual) from the
+#: FMU's kept solution and, in Python, from the state's: their derivatives (second and third
+#: of the shooting for J and r_a_ddot) are taken at solutions that differ by that tolerance times
+#: the conditioning of the shooting (~1e6, as test_cdr_cosserat.RTOL_FMU).
+RTOL_JAC_SOLVED = 1e-6
+
+
 @pytest.mark.parametrize("name, version", [
     ("cdr_plant", "2.0"), ("oscillator", "3.0"),
     pytest.param("cdr_plant", "3.0", marks=pytest.mark.slow),
     pytest.param("ctr_plant", "2.0", marks=pytest.mark.slow),
+    pytest.param("cdr_cosserat_plant", "3.0", marks=pytest.mark.slow),
 ])
 def test_model_exchange_jacobian_is_casadis(project3, fmu_dir, name, version, tmp_path):
     """d(dx/dt)/dx, d(dx/dt)/du and dy/dx of the FMU equal CasADi's Jacobians at a state off the
@@ -240,15 +310,16 @@ def test_model_exchange_jacobian_is_casadis(project3, fmu_dir, name, version, tm
         path = ensure_fmu(name, fmu_dir, fmi_version=version).path
     md, fmu = _me_instance(FMU2Model if version == "2.0" else FMU3Model, path, tmp_path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    nx, nu = block.n_state, len(block.inputs)
-    states = [vr[f"state.{s}"] for s in block.state_names]
-    ders = [vr[f"der(state.{s})"] for s in block.state_names]
+    nx, nu, nxc = block.n_state, len(block.inputs), block.n_continuous
+    states = [vr[f"state.{s}"] for s in block.state_names[:nxc]]
+    ders = [vr[f"der(state.{s})"] for s in block.state_names[:nxc]]
     inputs = [vr[v.name] for v in block.inputs]
     outputs = [vr[v.name] for v in block.outputs]
     p = block.default_parameters()
     u = np.array([v.start for v in block.inputs]) + STEP
     rng = np.random.default_rng(7)
-    x = np.asarray(block.init(p), dtype=float).ravel() + 1e-4 * rng.standard_normal(nx)
+    x = np.asarray(block.init(p), dtype=float).ravel()
+    x[:nxc] += 1e-4 * rng.standard_normal(nxc)
     t = 0.25
     fmu.instantiate()
     try:
@@ -262,7 +333,7 @@ def test_model_exchange_jacobian_is_casadis(project3, fmu_dir, name, version, tm
         fmu.exitInitializationMode()
         fmu.enterContinuousTimeMode()
         fmu.setTime(t)
-        fmu.setContinuousStates((ctypes.c_double * nx)(*x), nx)
+        fmu.setContinuousStates((ctypes.c_double * nxc)(*x[:nxc]), nxc)
 
         def column(unknowns, known):
             return np.array(fmu.getDirectionalDerivative(unknowns, [known], [1.0]))
@@ -271,21 +342,36 @@ def test_model_exchange_jacobian_is_casadis(project3, fmu_dir, name, version, tm
         got_fu = np.column_stack([column(ders, k) for k in inputs])
         got_yx = np.column_stack([column(outputs, k) for k in states])
         if version == "3.0":
-            seed = rng.standard_normal(nx)
-            adj = np.array(fmu.getAdjointDerivative(ders, states, list(seed), nSensitivity=nx))
+            seed = rng.standard_normal(nxc)
+            adj = np.array(fmu.getAdjointDerivative(ders, states, list(seed), nSensitivity=nxc))
             np.testing.assert_allclose(adj, got_fx.T @ seed, rtol=RTOL_JAC, atol=1e-12)
         fmu.terminate()
     finally:
         fmu.freeInstance()
-    xs, us = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
-    f = block.derivative(t, xs, us, p)
-    y = block.output(t, xs, us, p)
-    jac = ca.Function("j", [xs, us], [ca.jacobian(f, xs), ca.jacobian(f, us), ca.jacobian(y, xs)])
-    want_fx, want_fu, want_yx = (np.asarray(m, dtype=float) for m in jac(x, u))
+    xs, held, us = ca.MX.sym("x", nxc), ca.MX.sym("held", nx - nxc), ca.MX.sym("u", nu)
+    x_all = ca.vertcat(xs, held)
+    f = block.derivative(t, x_all, us, p)
+    if block.continuous_output is None:
+        y, rtol_y = block.output(t, x_all, us, p), RTOL_JAC
+    else:  # a rod solved at the present state, from the same kept solution
+        y, rtol_y = block.continuous_output(t, x_all, us, p)[0], RTOL_JAC_SOLVED
+    # CasADi's forward mode, one direction at a time as the FMU's J s (CasADi's evaluation of
+    # several directions at once gives NaN in the Cosserat plant's r_a_ddot rows, whose
+    # derivative is finite in each direction)
+    sx, su = ca.MX.sym("sx", nxc), ca.MX.sym("su", nu)
+    fwd = ca.Function("fwd", [xs, held, us, sx, su],
+                      [ca.jtimes(f, xs, sx), ca.jtimes(f, us, su), ca.jtimes(y, xs, sx)])
+    eye_x, eye_u = np.eye(nxc), np.eye(nu)
+    cols_x = [fwd(x[:nxc], x[nxc:], u, eye_x[j], np.zeros(nu)) for j in range(nxc)]
+    cols_u = [fwd(x[:nxc], x[nxc:], u, np.zeros(nxc), eye_u[j]) for j in range(nu)]
+    want_fx = np.column_stack([np.asarray(c[0], dtype=float).ravel() for c in cols_x])
+    want_fu = np.column_stack([np.asarray(c[1], dtype=float).ravel() for c in cols_u])
+    want_yx = np.column_stack([np.asarray(c[2], dtype=float).ravel() for c in cols_x])
     assert np.abs(want_fx).max() > 0 and np.abs(want_fu).max() > 0  # not a trivial comparison
-    for got, want in ((got_fx, want_fx), (got_fu, want_fu), (got_yx, want_yx)):
+    for got, want, rtol in ((got_fx, want_fx, RTOL_JAC), (got_fu, want_fu, RTOL_JAC),
+                            (got_yx, want_yx, rtol_y)):
         scale = np.abs(want).max()
-        np.testing.assert_allclose(got, want, rtol=RTOL_JAC, atol=RTOL_JAC * scale)
+        np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * scale)
 
 
 # ---------------------------------------------------------------------------------- our master

@@ -856,6 +856,26 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None) -> PlantModel:
     measured position). The loads are inputs
     held over a step; their rates are taken as zero (a step in a load moves ``r_a`` but not
     ``r_a_dot``).
+
+    **Model Exchange.** The block's continuous-time form (the FMUs' Model Exchange interface,
+    event-free) has the actuator states as its continuous states: their derivative is the
+    actuators' right-hand side, the one the update's RK4 step integrates, which the rod does
+    not act on (the drives follow their commands whatever the tendon tensions; no rod state
+    enters it). The outputs are solved in the output evaluation: Newton with exact Jacobians
+    (the root finder of the update's last resort) from the kept solution continued to the
+    present actuator positions, at the present actuator state and loads (so a load acts at
+    once, where Co-Simulation sees it one step late), and the implicit-function linearisation
+    there: ``J``, ``r_a_dot``, ``r_a_ddot`` are those of the present state, as with
+    ``relin_phi = 0`` and ``rate_curvature = 1`` in Co-Simulation (``relin_phi``,
+    ``relin_load`` and ``rate_curvature`` do not act). The solution is kept in the state after
+    the actuators as the warm start of the next evaluation (it changes the outputs by no more
+    than the solver's tolerance); a solve that fails keeps the last solution and answers Error
+    with the status message, as in Co-Simulation. The directional derivatives of the
+    derivatives and outputs by the actuator states and inputs are CasADi's forward mode through
+    the root finder (implicit-function theorem) and the linearisation, exact; the
+    ``residual`` output, zero in exact arithmetic, is a diagnostic without derivatives. One
+    model structure serves both interfaces, so the outputs are declared to depend on the load
+    inputs (which, in Co-Simulation, act one step later).
     """
 
     prm = CdrCosseratParams() if params is None else params
@@ -986,17 +1006,49 @@ def solved_rod(model: CosseratModel, actuators: Sequence,
         y0, z0, s0, g0, c0 = exact(xa0, loads0, ca.DM.zeros(nz))
         return z0, s0, g0, xa0[:n], loads0, c0, y0
 
-    def update(x, u, p, xa_next):
+    def loads_of(u, p):
+        """The load vector (LOAD_NAMES) from the block's inputs and parameters."""
         f_tip, f_push, grav, m_load = u[n:n + 3], u[n + 3:n + 6], u[n + 6], u[n + 7]
         s_push, g_vec, mu = p[n], p[n + 1:n + 4], p[n + 4]
+        return ca.vertcat(f_tip + m_load * g_vec, f_push, s_push, grav * mu * g_vec)
+
+    def predictor(x, phi_new):
+        """First-order continuation of the kept solution to the actuator positions phi_new."""
+        guess, sens, y_prev = x[o_z:o_s], x[o_s:o_g], x[o_y:]
+        phi_prev = y_prev[phi_at:phi_at + n]
+        return guess + ca.mtimes(ca.reshape(sens, nz, n), phi_new - phi_prev)
+
+    def kept_if_solved(x, y_new, parts_new):
+        """The new state after the actuators when the solve converged; else the last outputs,
+        warm start and linearisation, with the residual (NaN included) stored as a finite
+        number above the tolerance for `status`, so that the error comes from `status` with its
+        message rather than from a non-finite state."""
+        y_prev = x[o_y:]
+        ok = y_new[-1] <= RESIDUAL_TOL
+        stored_res = ca.if_else(y_new[-1] <= 1e300, y_new[-1], 1e300)
+        y_next = ca.vertcat(ca.if_else(ok, y_new[:-1], y_prev[:-1]), stored_res)
+        old = (x[o_z:o_s], x[o_s:o_g], x[o_g:o_pr], x[o_pr:o_lr], x[o_lr:o_c], x[o_c:o_y])
+        return (*(ca.if_else(ok, a, b) for a, b in zip(parts_new, old, strict=True)), y_next)
+
+    def continuous(x, u, p):
+        # Model Exchange: Newton with exact Jacobians from the predictor of the kept solution,
+        # at the present actuator state and loads, and a new linearisation there; the
+        # residual, zero in exact arithmetic, is a diagnostic without derivatives (that of a
+        # 2-norm at ~0 is 0/0)
+        loads = loads_of(u, p)
+        xa = x[:nxa]
+        y_e, z_e, s_e, g_e, c_e = exact(xa, loads, predictor(x, xa[:n]))
+        y_kept = kept_if_solved(x, y_e, (z_e, s_e, g_e, xa[:n], loads, c_e))
+        y = y_kept[-1]
+        return ca.vertcat(y[:-1], ca.stop_diff(y[-1], 1)), y_kept
+
+    def update(x, u, p, xa_next):
         relin_phi, relin_load, every_step = p[n + 5], p[n + 6], p[n + 7]
-        loads = ca.vertcat(f_tip + m_load * g_vec, f_push, s_push, grav * mu * g_vec)
-        guess, sens, ginv = x[o_z:o_s], x[o_s:o_g], x[o_g:o_pr]
+        loads = loads_of(u, p)
+        sens, ginv = x[o_s:o_g], x[o_g:o_pr]
         phi_ref, loads_ref, lin_ref, y_prev = x[o_pr:o_lr], x[o_lr:o_c], x[o_c:o_y], x[o_y:]
         phi_new = xa_next[:n]
-        # predictor: first-order continuation of the last solution to the new actuator positions
-        phi_prev = y_prev[phi_at:phi_at + n]
-        predicted = guess + ca.mtimes(ca.reshape(sens, nz, n), phi_new - phi_prev)
+        predicted = predictor(x, phi_new)
 
         # keep the last linearisation while the actuators and the loads stay near it
         near = ca.logic_and(ca.norm_inf(phi_new - phi_ref) <= relin_phi,
@@ -1052,15 +1104,8 @@ def solved_rod(model: CosseratModel, actuators: Sequence,
         y_new, z_new, s_new, g_new, p_new, l_new, c_new = pick(
             kept, xa_next, loads, *start, y_kept, sens, ginv, phi_ref, lin_ref)
 
-        # a failed solve keeps the state finite: the last outputs, warm start and linearisation
-        # stay, and the residual (NaN included) is stored as a finite number above the
-        # tolerance for `status`
-        ok = y_new[-1] <= RESIDUAL_TOL
-        stored_res = ca.if_else(y_new[-1] <= 1e300, y_new[-1], 1e300)
-        y_next = ca.vertcat(ca.if_else(ok, y_new[:-1], y_prev[:-1]), stored_res)
-        return (ca.if_else(ok, z_new, guess), ca.if_else(ok, s_new, sens),
-                ca.if_else(ok, g_new, ginv), ca.if_else(ok, p_new, phi_ref),
-                ca.if_else(ok, l_new, loads_ref), ca.if_else(ok, c_new, lin_ref), y_next)
+        # a failed solve keeps the state finite (kept_if_solved)
+        return kept_if_solved(x, y_new, (z_new, s_new, g_new, p_new, l_new, c_new))
 
     inputs = (
         *vector_variables("f_tip", 3, "N", "external force on the tip, base frame"),
@@ -1109,8 +1154,11 @@ def solved_rod(model: CosseratModel, actuators: Sequence,
         output=lambda x: x[o_y:],
         status=lambda x: _status_code(x[-1]),
         status_messages=STATUS_MESSAGES,
+        continuous=continuous,
         metadata={
-            "feedthrough": "none: the outputs are solved in the update and kept in the state",
+            "feedthrough": "none in Co-Simulation: the outputs are solved in the update and "
+                           "kept in the state; Model Exchange solves them at the present "
+                           "actuator state and loads",
             "rates": "r_a_dot = J phi_dot; r_a_ddot = J phi_ddot + second directional "
                      "derivative along phi_dot (by AD of the implicit tip map, at the present "
                      "solution); J and the first-order terms from the last linearisation, "

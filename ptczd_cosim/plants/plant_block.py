@@ -38,7 +38,10 @@ A robot whose tip is not a closed-form function of ``phi`` but the solution of e
 quasi-static rod under loads) describes that solution by a :class:`SolvedKinematics`: its
 extra ports and state, how the update solves it after the actuator step and how the outputs are
 read from the state. The block keeps the ports, actuator state, integration and record of every
-other plant.
+other plant. With :attr:`SolvedKinematics.continuous` (how the outputs are solved at the
+present actuator state and inputs), the block's continuous-time form has the actuator states
+as its continuous states (the leading entries of its state) and the same right-hand side; the
+rest of the state keeps the last solution as the next solve's warm start.
 
 A robot whose shape is dynamic (the pneumatic robot's segments bend with inertia and damping)
 describes its configuration ``q`` by :class:`ShapeDynamics`: ``q`` lags its quasi-static
@@ -180,6 +183,11 @@ class SolvedKinematics:
         One message per non-zero status code.
     metadata : Mapping
         Facts for the record, added after the block's own.
+    continuous : callable or None
+        ``(x, u, p) -> (y, parts)``: the outputs of the continuous-time form (Model Exchange),
+        solved at the actuator state ``x[:5 n]`` and the present inputs, and the state after the
+        actuator state as :attr:`update` lays it out (the solution kept as the next warm start).
+        The actuator states are then the block's continuous states; None: Co-Simulation only.
     """
 
     inputs: tuple
@@ -192,6 +200,7 @@ class SolvedKinematics:
     status: Callable
     status_messages: tuple[str, ...]
     metadata: Mapping[str, object]
+    continuous: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -418,14 +427,24 @@ def assemble_plant_block(
     # the continuous-time form that the update integrates (Model Exchange): every state of a
     # plant with closed-form kinematics is an actuator state or a shape state (the same
     # right-hand side the RK4 step integrates), and hold_phi0 is constant (a Model Exchange
-    # importer integrates from phi_cmd; the hold belongs to the first communication step); a
-    # solved rod adds algebraic states that have no time derivative, so that plant is
-    # Co-Simulation only
-    derivative = None
+    # importer integrates from phi_cmd; the hold belongs to the first communication step). A
+    # solved rod adds algebraic states that have no time derivative: its continuous states are
+    # the actuator states alone (the leading entries of the state), the rod is solved in the
+    # output evaluation at the present actuator state and inputs (SolvedKinematics.continuous)
+    # and the rest of the state keeps that solution as the next warm start
+    derivative = continuous_output = None
     if solved is None:
         dx = rhs(x, u) if shape is None else full(x, u)
         derivative = ca.Function(f"{name}_derivative", [t, x_all, u, p],
                                  [ca.vertcat(dx, 0)], ["t", "x", "u", "p"], ["dx_dt"])
+    elif solved.continuous is not None:
+        derivative = ca.Function(f"{name}_derivative", [t, x_all, u, p], [rhs(x[:nx], u[:n])],
+                                 ["t", "x", "u", "p"], ["dx_dt"])
+        y_c, parts_c = solved.continuous(x, u, p)
+        continuous_output = ca.Function(
+            f"{name}_continuous_output", [t, x_all, u, p],
+            [y_c, ca.vertcat(x[:nx], *parts_c, x_all[-1])], ["t", "x", "u", "p"],
+            ["y", "x_kept"])
     status = None
     if constraint is not None:
         status = ca.Function(
@@ -496,6 +515,7 @@ def assemble_plant_block(
         default_stop=10.0,
         metadata=meta,
         derivative=derivative,
+        continuous_output=continuous_output,
     )
 
 
