@@ -554,3 +554,20 @@ def test_model_exchange_form_is_the_actuators_and_the_rod_solved_at_the_present_
                        atol=1e-12)
     again = np.asarray(block.continuous_output(0.0, x_kept, u, p)[0], dtype=float).ravel()
     assert np.max(np.abs(again[:3] - y[:3])) < WIRING_TOL
+
+
+def test_model_exchange_keeps_the_last_solution_when_the_solve_fails():
+    """A solve that fails (one Newton iteration against a large tip force, as in the
+    Co-Simulation test above) keeps the last solution and outputs and stores the residual, so
+    that the status, which the FMU checks after the output evaluation, reports it."""
+    block = cc.build_cdr_cosserat(cc.CdrCosseratParams(newton_max_iter=1)).block
+    u = _inputs(block, **{"f_tip[1]": 0.5, "f_tip[3]": -0.5})
+    p = block.default_parameters()
+    x = np.asarray(block.init(p), dtype=float).ravel()
+    x[0] += 3e-3  # tendon 1 pulled in by 3 mm
+    y, x_kept = (np.asarray(v, dtype=float).ravel() for v in block.continuous_output(0.0, x, u, p))
+    assert not y[-1] <= cc.RESIDUAL_TOL
+    code = int(float(block.status(0.0, x_kept, u, p)))
+    assert code >= 1 and "did not converge" in block.status_messages[code - 1]
+    np.testing.assert_array_equal(x_kept[:-2], x[:-2])  # all but the residual and hold_phi0
+    np.testing.assert_array_equal(y[:-1], x[-len(y) - 1:-2])  # the last outputs

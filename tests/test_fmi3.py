@@ -290,7 +290,8 @@ def _me_instance(cls, path, tmp_path):
 #: The Cosserat plant's outputs solve the rod by Newton (to 1e-12 in the residual) from the
 #: FMU's kept solution and, in Python, from the state's: their derivatives (second and third
 #: of the shooting for J and r_a_ddot) are taken at solutions that differ by that tolerance times
-#: the conditioning of the shooting (~1e6, as test_cdr_cosserat.RTOL_FMU).
+#: the conditioning of the shooting (~1e6, as test_cdr_cosserat.RTOL_FMU). Measured: 0 (both
+#: Newton iterations end on the same iterate at this state).
 RTOL_JAC_SOLVED = 1e-6
 
 
