@@ -63,11 +63,13 @@ TOL_JACOBIAN_ME_COSSERAT = KEPT_JACOBIAN_REL_TOL
 RTOL_JAC = 1e-10
 #: step of phi_cmd[1] at t = 0 (m): a 1 mm tendon pull, well inside the actuator range.
 STEP = 1e-3
+#: the pneumatic plant's step on chamber 1, Pa (1 kPa: twice the scenarios' probe)
+STEP_PA = 1e3
 STOP = 1.0
 
 DEFAULT_FMUS = ["sensor"]
 OTHER_FMUS = sorted(set(CATALOGUE) - set(DEFAULT_FMUS))
-PLANTS_ME = ["cdr_plant", "ctr_plant", "cdr_cosserat_plant"]
+PLANTS_ME = ["cdr_plant", "ctr_plant", "pcr_plant", "cdr_cosserat_plant"]
 
 
 def oscillator_block() -> Block:
@@ -115,12 +117,12 @@ def _pair(project3, fmu_dir, name):
     return tuple(ensure_fmu(name, fmu_dir, fmi_version=v).path for v in ("2.0", "3.0"))
 
 
-def _step_input(path) -> dict[str, float]:
+def _step_input(path, step: float = STEP) -> dict[str, float]:
     """A step on the FMU's first input; none for an FMU without inputs (a source such as the
     reference or the disturbance: its free run is compared)."""
     md = read_model_description(str(path))
     first = next((v for v in md.modelVariables if v.causality == "input"), None)
-    return {} if first is None else {first.name: float(first.start) + STEP}
+    return {} if first is None else {first.name: float(first.start) + step}
 
 
 def _cs(path, start):
@@ -187,11 +189,11 @@ def test_fmi3_cs_equals_fmi2_cs_rest_of_catalogue(project3, fmu_dir, name):
 
 # ---------------------------------------------------------------------------------- Model Exchange
 
-def _me_against_cs(paths, outputs, tol, relative=(), rtol=0.0):
+def _me_against_cs(paths, outputs, tol, relative=(), rtol=0.0, step=STEP):
     """Model Exchange under CVODE against Co-Simulation (FMI 2.0), at t = STOP, for each archive
     in ``paths``: ``outputs`` within ``tol``, ``relative`` within ``rtol`` of their largest
     magnitude; returns the largest difference of ``outputs``."""
-    start = _step_input(paths[0])
+    start = _step_input(paths[0], step)
     cs = _cs(paths[0], start)
     end_cs = np.array([cs[n][-1] for n in outputs])
     rel_cs = np.array([cs[n][-1] for n in relative])
@@ -231,13 +233,16 @@ def test_model_exchange_matches_co_simulation_plants_both_versions(project3, fmu
         _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME, JACOBIAN_CDR,
                        TOL_JACOBIAN_ME_COSSERAT)
     else:
-        _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME)
+        _me_against_cs(_pair(project3, fmu_dir, name), TIP, TOL_TIP_ME,
+                       step=STEP_PA if name == "pcr_plant" else STEP)
 
 
 #: the transient check of the Cosserat plant (its Model Exchange run to STOP takes ~30 s)
 STOP_TRANSIENT = 0.05
 
 
+@pytest.mark.slow  # building the Cosserat FMU takes minutes; tests/test_cdr_cosserat.py checks
+# the Model Exchange form of the block in the default suite
 def test_cosserat_model_exchange_follows_co_simulation_in_a_transient(cosserat_fmu):
     """The Cosserat plant's FMI 2.0 archive under CVODE against Co-Simulation along the first
     50 ms of a 1 mm step on tendon 1, mid-motion: the step comes at the second communication
