@@ -81,6 +81,9 @@ FMI_VERSIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 #: FMI 3.0 build description of the sources (``sources/buildDescription.xml``)
 BUILD_DESCRIPTION = "buildDescription.xml"
 
+#: the gcc optimisation levels an FMU's code may be compiled at
+OPTIMISATION_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+
 #: Namespace for the GUID, which is derived from the source hash (same sources -> same GUID).
 _GUID_NAMESPACE = uuid.UUID("6f1c2d64-5b0e-4a55-9a53-0a7f3c1e9d21")
 _GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
@@ -96,32 +99,44 @@ class ExportOptions:
         Expand MX functions to SX before code generation (flat, faster C); falls back to MX
         when a function cannot be expanded.
     optimisation : str
-        gcc optimisation flag, e.g. ``"-O2"`` (``"-O1"`` compiles large models faster).
+        gcc optimisation flag of the model code and the wrapper, e.g. ``"-O2"`` (``"-O1"``
+        compiles large models faster).
     compiler : str
         The C compiler command.
     time_tolerance : float
         Relative tolerance (to ``max(1, |t|)``) with which ``fmi2DoStep`` accepts a
         ``currentCommunicationPoint`` that differs from the FMU's own time.
+    me_optimisation : str
+        gcc optimisation flag of the Model Exchange derivative products (``model_me.c``),
+        which are on no stepping path.
+    model_exchange : bool
+        Export the Model Exchange interface of a block with a continuous-time form (False:
+        Co-Simulation only, which is all a co-simulation needs; the code of the Model
+        Exchange derivative products is then neither generated nor compiled).
     """
 
     expand: bool = True
     optimisation: str = "-O2"
     compiler: str = "gcc"
     time_tolerance: float = 1e-9
+    me_optimisation: str = "-O0"
+    model_exchange: bool = True
 
     def __post_init__(self) -> None:
-        if self.optimisation not in ("-O0", "-O1", "-O2", "-O3", "-Os"):
-            raise ValueError(
-                f"optimisation = {self.optimisation!r}; expected one of -O0, -O1, -O2, -O3, -Os"
-            )
+        for name in ("optimisation", "me_optimisation"):
+            if getattr(self, name) not in OPTIMISATION_LEVELS:
+                raise ValueError(f"{name} = {getattr(self, name)!r}; expected one of "
+                                 f"{', '.join(OPTIMISATION_LEVELS)}")
         if not (0 < self.time_tolerance < 1e-3):
             raise ValueError(f"time_tolerance = {self.time_tolerance}; expected in (0, 1e-3)")
 
-    def cflags(self) -> list[str]:
-        """Flags of every compilation (the wrapper adds ``-Werror``)."""
+    def cflags(self, c_file: str | None = None) -> list[str]:
+        """Flags of the compilation of ``c_file`` (default: the model code; the wrapper adds
+        ``-Werror``)."""
+        level = self.me_optimisation if c_file == MODEL_ME_FILE else self.optimisation
         # -ffp-contract=off: no fused multiply-add, so the binary computes what CasADi's
         # virtual machine computes, operation by operation
-        return ["-std=c99", self.optimisation, "-fPIC", "-fvisibility=hidden",
+        return ["-std=c99", level, "-fPIC", "-fvisibility=hidden",
                 "-ffp-contract=off", "-Wall", "-Wextra", "-Wno-unused-parameter"]
 
     def as_dict(self) -> dict[str, object]:
@@ -131,6 +146,8 @@ class ExportOptions:
             "compiler": self.compiler,
             "cflags": self.cflags(),
             "time_tolerance": self.time_tolerance,
+            "me_optimisation": self.me_optimisation,
+            "model_exchange": self.model_exchange,
         }
 
 
@@ -298,9 +315,10 @@ def _named_all(name: str, args: list[ca.MX], outs: list[ca.MX], names_in: list[s
     return f
 
 
-def _block_functions(block: Block, expand: bool):
+def _block_functions(block: Block, expand: bool, model_exchange: bool = True):
     """The block's functions, renamed with the model prefix, flat and dense; plus the
-    Jacobian of the outputs wrt the inputs, the dependency patterns and the tunable mask."""
+    Jacobian of the outputs wrt the inputs, the dependency patterns and the tunable mask (and,
+    with ``model_exchange``, the functions and patterns of the continuous-time form)."""
     pre = block.name
     p_init = _dense_signature(block.init)
     x0 = _call_flat(block.init, p_init)
@@ -334,7 +352,7 @@ def _block_functions(block: Block, expand: bool):
     known = ca.vertcat(u, p)
     init_dep = _pattern(y0, known)
     continuous = None
-    if block.derivative is not None:
+    if block.derivative is not None and model_exchange:
         # the continuous states x_c lead the state; the rest (held between evaluations) is a
         # second symbol, so that the Jacobian is taken with respect to x_c alone
         nxc = block.n_continuous
@@ -423,8 +441,9 @@ def _bounds(variables: tuple[Variable, ...]) -> tuple[list[str], list[str]]:
 
 
 def _config_header(block: Block, guid: str, fns: list[ca.Function], has_jac: bool,
-                   tunable: np.ndarray, options: ExportOptions) -> str:
-    """``fmu_config.h``: the model-specific part of both wrappers."""
+                   tunable: np.ndarray, options: ExportOptions, has_me: bool) -> str:
+    """``fmu_config.h``: the model-specific part of both wrappers (``has_me``: the Model
+    Exchange interface is exported)."""
     sz = {
         "SZ_ARG": max(f.sz_arg() for f in fns),
         "SZ_RES": max(f.sz_res() for f in fns),
@@ -455,14 +474,14 @@ def _config_header(block: Block, guid: str, fns: list[ca.Function], has_jac: boo
         f"#define FN_JAC {pre}_jac\n",
         # Model Exchange: the leading NXC states are continuous (Block.derivative); with
         # HAS_ME_OUTPUT its outputs come from FN_ME_OUTPUT, which also updates the other states
-        f"#define HAS_ME {int(block.derivative is not None)}\n",
-        f"#define NXC {block.n_continuous}\n",
-        f"#define HAS_ME_OUTPUT {int(block.continuous_output is not None)}\n",
+        f"#define HAS_ME {int(has_me)}\n",
+        f"#define NXC {block.n_continuous if has_me else 0}\n",
+        f"#define HAS_ME_OUTPUT {int(has_me and block.continuous_output is not None)}\n",
         f"#define FN_DERIV {pre}_deriv\n",
         f"#define FN_ME_OUTPUT {pre}_me_output\n",
         f"#define FN_ME_FWD {pre}_me_fwd\n\n",
         # nominal magnitude of each continuous state: 1 (the states carry no scale of their own)
-        _c_array("double", "X_NOMINAL", ["1.0"] * block.n_continuous),
+        _c_array("double", "X_NOMINAL", ["1.0"] * (block.n_continuous if has_me else 0)),
         _c_array("double", "U_START", [_c_double(v.start) for v in block.inputs]),
         _c_array("double", "U_MIN", u_lo),
         _c_array("double", "U_MAX", u_hi),
@@ -493,13 +512,15 @@ def generate_model(block: Block, options: ExportOptions | None = None) -> ModelC
     """Generate the CasADi C of ``block`` once (no compilation), for either FMI version
     (``block`` and ``options`` as for :func:`generate_sources`)."""
     options = options or ExportOptions()
-    fns, feed, init_dep, tunable, continuous = _block_functions(block, options.expand)
+    fns, feed, init_dep, tunable, continuous = _block_functions(block, options.expand,
+                                                                options.model_exchange)
     has_jac = any(f.name() == f"{block.name}_jac" for f in fns)
 
     me_names = (f"{block.name}_me_fwd",)
     main = [f for f in fns if f.name() not in me_names]
     me = [f for f in fns if f.name() in me_names]
-    config = _config_header(block, _GUID_PLACEHOLDER, fns, has_jac, tunable, options)
+    config = _config_header(block, _GUID_PLACEHOLDER, fns, has_jac, tunable, options,
+                            continuous is not None)
     return ModelCode(block.name, _casadi_c(MODEL_FILE, f"{block.name}_", main),
                      _model_header(fns), config,
                      _casadi_c(MODEL_ME_FILE, f"{block.name}_me_", me) if me else "",

@@ -16,6 +16,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -23,7 +24,8 @@ from pathlib import Path
 from .._io import atomic_write
 from ..blocks.base import Block
 from ..errors import ExportError
-from .codegen import MODEL_FILE, MODEL_ME_FILE, ExportOptions, Sources, generate_sources
+from .cache import BuildCache, object_key
+from .codegen import ExportOptions, Sources, compiler_version, generate_sources
 from .model_description3 import PLATFORM_TUPLE
 
 __all__ = ["export_fmu", "compile_binary", "PLATFORM", "PLATFORMS"]
@@ -43,12 +45,16 @@ def _run(cmd: list[str], cwd: Path) -> str:
     return out.stderr
 
 
-def compile_binary(sources: Sources, build_dir: Path) -> Path:
+def compile_binary(sources: Sources, build_dir: Path, *, cache: BuildCache | None = None,
+                   slots: threading.Semaphore | None = None) -> Path:
     """Write ``sources`` to ``build_dir`` and compile them into ``<id>.so`` there.
 
     The wrapper is compiled with warnings as errors; the CasADi-generated model with warnings
     on (they are returned in the exception text if the compilation fails). The objects are
-    compiled in parallel; the Model Exchange derivative products (``model_me.c``) at -O0.
+    compiled in parallel, each at the optimisation level :meth:`ExportOptions.cflags` gives its
+    file. With a ``cache`` every object is taken from it when it holds one compiled from the
+    same text, headers, compiler and flags, and stored in it otherwise; ``slots`` bounds the
+    compilers running at once across concurrent builds.
     """
     build_dir = Path(build_dir)
     for name, text in sources.files.items():
@@ -56,24 +62,35 @@ def compile_binary(sources: Sources, build_dir: Path) -> Path:
     cc = shutil.which(sources.options.compiler)
     if cc is None:
         raise ExportError(f"C compiler {sources.options.compiler!r} not found on PATH")
-    flags = sources.options.cflags()
-    jobs = [
-        # -Wno-type-limits: the value-reference range checks are generic in NU, NY, NP and
-        # compare with 0 for a block without inputs
-        [cc, *flags, "-Werror", "-Wno-type-limits", "-c", sources.wrapper_file, "-o",
-         "wrapper.o"],
-        [cc, *flags, "-c", MODEL_FILE, "-o", "model.o"],
-    ]
-    objects = ["wrapper.o", "model.o"]
-    if MODEL_ME_FILE in sources.files:
-        # gcc's CPU time on the CTR's 2.1 MB: 4 s at -O0 (optimising would take minutes)
-        me_flags = [f if not f.startswith("-O") else "-O0" for f in flags]
-        jobs.append([cc, *me_flags, "-c", MODEL_ME_FILE, "-o", "model_me.o"])
-        objects.append("model_me.o")
+    # -Wno-type-limits: the value-reference range checks are generic in NU, NY, NP and
+    # compare with 0 for a block without inputs
+    extra = {sources.wrapper_file: ["-Werror", "-Wno-type-limits"]}
+    jobs = [(c_file, f"{Path(c_file).stem}.o",
+             [*sources.options.cflags(c_file), *extra.get(c_file, [])])
+            for c_file in sources.c_files()]
+    version = compiler_version(sources.options.compiler) if cache is not None else ""
+
+    def compile_one(job: tuple[str, str, list[str]]) -> None:
+        c_file, obj, flags = job
+
+        def compile_to(dest: Path) -> None:
+            if slots is None:
+                _run([cc, *flags, "-c", c_file, "-o", dest.name], build_dir)
+                return
+            with slots:
+                _run([cc, *flags, "-c", c_file, "-o", dest.name], build_dir)
+
+        if cache is None:
+            compile_to(build_dir / obj)
+        else:
+            cache.object(object_key(c_file, sources.files, version, flags), build_dir / obj,
+                         compile_to)
+
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        list(pool.map(lambda cmd: _run(cmd, build_dir), jobs))
+        list(pool.map(compile_one, jobs))
     so = build_dir / f"{sources.model_identifier}.so"
-    _run([cc, "-shared", "-fvisibility=hidden", "-o", so.name, *objects, "-lm"], build_dir)
+    _run([cc, "-shared", "-fvisibility=hidden", "-o", so.name, *(obj for _, obj, _ in jobs),
+          "-lm"], build_dir)
     return so
 
 
@@ -92,6 +109,8 @@ def export_fmu(
     options: ExportOptions | None = None,
     sources: Sources | None = None,
     fmi_version: str = "2.0",
+    cache: BuildCache | None = None,
+    slots: threading.Semaphore | None = None,
 ) -> Path:
     """Write a standalone FMI 2.0 or 3.0 FMU of ``block`` to ``path``.
 
@@ -110,6 +129,11 @@ def export_fmu(
         their FMI version is the FMU's.
     fmi_version : {"2.0", "3.0"}
         The FMI version when ``sources`` are generated here.
+    cache : BuildCache, optional
+        Take the compiled objects from this build cache, and store them there
+        (:func:`compile_binary`).
+    slots : threading.Semaphore, optional
+        Bounds the compilers running at once across concurrent exports.
 
     Returns
     -------
@@ -133,7 +157,7 @@ def export_fmu(
     xml = sources.model_description(block)
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"{block.name}-build-") as tmp:
-        so = compile_binary(sources, Path(tmp))
+        so = compile_binary(sources, Path(tmp), cache=cache, slots=slots)
 
         def write(partial: Path) -> None:
             with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
