@@ -285,7 +285,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     parallel (0 or 1: one after another in this process; the results are the same bit for bit).
     ``point_count`` random point-to-point targets run per robot (:func:`paper_runs`).
     """
-    from .fmu.build import ensure_fmu
+    from .fmu.build import build_all
     from .ssp import read_ssd
     from .study import models_dir as package_models
     from .table1 import load_table1, replace_seeds, run_table1
@@ -309,11 +309,19 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     if progress:
         from tqdm import tqdm
 
-        fmu_bar = tqdm(needed, desc="FMUs (built once, then cached)", unit="fmu")
-    for name in fmu_bar if fmu_bar is not None else needed:
+        fmu_bar = tqdm(total=len(needed), desc="FMUs (cached)", unit="fmu")
+
+    def built(res) -> None:
         if fmu_bar is not None:
-            fmu_bar.set_postfix_str(name)
-        ensure_fmu(name, fmu_dir)
+            fmu_bar.set_postfix_str(res.name)
+            fmu_bar.update()
+
+    # the studies co-simulate: the Co-Simulation interface is all they need
+    try:
+        build_all(needed, fmu_dir, model_exchange=False, progress=built)
+    finally:
+        if fmu_bar is not None:
+            fmu_bar.close()
     t_start = time.perf_counter()
     table1 = run_table1(out, models_dir, fmu_dir, t1_spec, stop_time=stop_time,
                         workers=workers, progress=progress)

@@ -576,7 +576,9 @@ def system_structure(sc: Scenario, fmu_dir: str | Path = "fmus", source_prefix: 
     from .master.wiring import compose
     from .ssp import DefaultExperiment, ParameterBinding, ParameterSet, SystemStructure
 
-    paths = {comp: ensure_fmu(fmu, fmu_dir).path for comp, fmu in sc.fmus.items()}
+    # a co-simulation needs the Co-Simulation interface only
+    paths = {comp: ensure_fmu(fmu, fmu_dir, model_exchange=False).path
+             for comp, fmu in sc.fmus.items()}
     structure, _ = compose(
         sc.name, paths, sc.wiring, experiment=DefaultExperiment(
             0.0, sc.stop_time, sc.step, "gauss-seidel"),
@@ -696,7 +698,8 @@ def pack_scenario(name: str, models_dir: str | Path = "models", fmu_dir: str | P
     fmus, comps = {}, []
     for c in structure.components:
         fmu_name = Path(c.source).stem
-        path = ensure_fmu(fmu_name, fmu_dir).path if ensure else fmu_dir / f"{fmu_name}.fmu"
+        path = (ensure_fmu(fmu_name, fmu_dir, model_exchange=False).path if ensure
+                else fmu_dir / f"{fmu_name}.fmu")
         if not path.exists():
             raise ModelError(f"{path}: no such FMU; build it with `ptczd-cosim build`")
         comps.append(replace(c, source=f"resources/{path.name}"))

@@ -58,8 +58,8 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """The session's folder of the project's FMUs, named ``fmus`` (the SSDs of ``models/``
-    reference ``../fmus/<name>.fmu``). Tests build into it with ``ensure_fmu``, whose build
-    cache compiles each FMU once per session."""
+    reference ``../fmus/<name>.fmu``). Tests build into it with ``ensure_fmu``, which takes
+    an FMU the user's build cache holds (``PTCZD_COSIM_CACHE``) instead of compiling it."""
     path = tmp_path_factory.mktemp("project") / "fmus"
     path.mkdir()
     return path
@@ -67,26 +67,26 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def cosserat_fmu(fmu_dir) -> Path:
-    """The Cosserat plant's FMI 2.0 FMU in :func:`fmu_dir` (its sources are generated once per
-    session to check the cache: ~15 s for this plant)."""
+    """The Cosserat plant's FMI 2.0 Co-Simulation FMU in :func:`fmu_dir` (from the user's build
+    cache when a session before built it)."""
     from ptczd_cosim.fmu.build import ensure_fmu
 
-    return ensure_fmu("cdr_cosserat_plant", fmu_dir).path
+    return ensure_fmu("cdr_cosserat_plant", fmu_dir, model_exchange=False).path
 
 
 @pytest.fixture(scope="session")
 def project_models(fmu_dir) -> Path:
     """A copy of the checkout's ``models/`` next to :func:`fmu_dir`, with every FMU its
-    systems use built, so the scenarios run without writing into the checkout."""
-    from ptczd_cosim.fmu.build import ensure_fmu
+    systems use built (Co-Simulation is all they use; compiled on every core, or taken from
+    the user's build cache), so the scenarios run without writing into the checkout."""
+    from ptczd_cosim.fmu.build import build_all
     from ptczd_cosim.ssp import read_ssd
 
     models = fmu_dir.parent / "models"
     shutil.copytree(REPO / "models", models)
     names = {Path(c.source).stem for ssd in sorted(models.glob("*.ssd"))
              for c in read_ssd(ssd).components}
-    for name in sorted(names):
-        ensure_fmu(name, fmu_dir)
+    build_all(sorted(names), fmu_dir, model_exchange=False)
     return models
 
 

@@ -243,13 +243,13 @@ STOP_TRANSIENT = 0.05
 
 @pytest.mark.slow  # building the Cosserat FMU takes minutes; tests/test_cdr_cosserat.py checks
 # the Model Exchange form of the block in the default suite
-def test_cosserat_model_exchange_follows_co_simulation_in_a_transient(cosserat_fmu):
+def test_cosserat_model_exchange_follows_co_simulation_in_a_transient(tmp_path):
     """The Cosserat plant's FMI 2.0 archive under CVODE against Co-Simulation along the first
     50 ms of a 1 mm step on tendon 1, mid-motion: the step comes at the second communication
     point (1 ms), where the Co-Simulation drives leave their first-step hold, so both interfaces
     see the same command and differ by their integration (RK4 against CVODE, TOL_TIP_ME's
     derivation; measured 1.1e-8 m on a 10 mm motion) and the rod's solves (~2e-9 m)."""
-    path = cosserat_fmu
+    path = ensure_fmu("cdr_cosserat_plant", tmp_path, model_exchange=True).path
     md = read_model_description(str(path))
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     times = [0.0, 1e-3, 1e-3, STOP]

@@ -16,16 +16,22 @@ from __future__ import annotations
 import ast
 import dataclasses
 import fcntl
+import functools
+import hashlib
 import importlib
+import importlib.metadata
+import importlib.util
 import inspect
 import json
 import os
+import sys
+import threading
 import time
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Iterator, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,9 +42,11 @@ from .._version import __version__
 from ..blocks.base import Block
 from ..errors import ExportError
 from ..plants.registry import ROBOTS
+from .cache import BuildCache, default_cache, file_lock
 from .codegen import (
     FMI_VERSIONS,
     ExportOptions,
+    ModelCode,
     Sources,
     compiler_version,
     generate_model,
@@ -58,6 +66,7 @@ __all__ = [
     "DEFAULT_FMU_DIR",
     "MANIFEST",
     "fmu_path",
+    "inputs_key",
 ]
 
 #: Where ``ptczd-cosim build`` writes, relative to the working directory.
@@ -156,15 +165,22 @@ class BuildResult:
     name : str
     path : pathlib.Path
     built : bool
-        False when the FMU on disk was up to date.
+        True when the FMU at ``path`` was (re)written (compiled, or copied from the build
+        cache); False when the FMU there was up to date.
     seconds : float
-        Wall time in s: the block builder, source generation and hash, and (when built) the
-        compilation and packing.
+        Wall time in s: the freshness check and, when built, the block builder, source
+        generation, compilation and packing (or the copy from the cache).
     source_hash : str
+        The SHA-256 of the FMU's generated sources (its GUID derives from it).
     error : str
         Why the build failed (only with ``build_all(..., keep_going=True)``; else "").
     fmi_version : str
         ``"2.0"`` or ``"3.0"``.
+    from_cache : bool
+        The FMU was copied from the build cache instead of compiled.
+    model_exchange : bool
+        The FMU carries the Model Exchange interface (for a block with a continuous-time
+        form).
     """
 
     name: str
@@ -174,6 +190,8 @@ class BuildResult:
     source_hash: str
     error: str = ""
     fmi_version: str = "2.0"
+    from_cache: bool = False
+    model_exchange: bool = True
 
 
 def fmu_path(fmu_dir: str | os.PathLike[str], name: str, fmi_version: str = "2.0") -> Path:
@@ -200,17 +218,6 @@ def fmu_guid(path: str | os.PathLike[str]) -> str | None:
     return root.get("guid") or root.get("instantiationToken")
 
 
-@contextmanager
-def _locked(lock_file: Path) -> Iterator[None]:
-    lock_file.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_file, "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def _read_manifest(fmu_dir: Path) -> dict[str, dict[str, object]]:
     try:
         data = json.loads((fmu_dir / MANIFEST).read_text(encoding="utf-8"))
@@ -221,80 +228,194 @@ def _read_manifest(fmu_dir: Path) -> dict[str, dict[str, object]]:
 
 def _update_manifest(fmu_dir: Path, name: str, entry: Mapping[str, object]) -> None:
     """Replace one entry of the manifest (read-modify-write under the manifest lock)."""
-    with _locked(fmu_dir / _MANIFEST_LOCK):
+    with file_lock(fmu_dir / _MANIFEST_LOCK):
         data = _read_manifest(fmu_dir)
         data[name] = dict(entry)
         atomic_write_text(fmu_dir / MANIFEST, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-@dataclass(frozen=True)
-class _Prepared:
+# -- what an FMU is built from ------------------------------------------------------------------
+
+#: files of the package whose text can reach a generated FMU
+_PACKAGE_SUFFIXES = (".py", ".c", ".h", ".xml")
+
+
+@functools.cache
+def _tree_digest(root: str) -> str:
+    """SHA-256 over the relative paths and contents of the package's source files."""
+    digest = hashlib.sha256()
+    base = Path(root)
+    for path in sorted(p for p in base.rglob("*") if p.suffix in _PACKAGE_SUFFIXES
+                       and "__pycache__" not in p.parts and p.is_file()):
+        digest.update(str(path.relative_to(base)).encode("utf-8") + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def _module_digest(module: str) -> str:
+    """The source digest a recipe's builder module adds: "" for a module of this package
+    (covered by the package's digest), else the SHA-256 of the module's file."""
+    if module == "ptczd_cosim" or module.startswith("ptczd_cosim."):
+        return ""
+    spec = importlib.util.find_spec(module)
+    origin = getattr(spec, "origin", None)
+    if not origin or not Path(origin).is_file():
+        raise ExportError(f"the source of builder module {module!r} is not a file")
+    return hashlib.sha256(Path(origin).read_bytes()).hexdigest()
+
+
+def inputs_key(recipe: FmuRecipe, fmi_version: str = "2.0") -> str:
+    """The key of the FMU ``recipe`` builds, from the inputs of its generation alone: the
+    package's source files, the builder module (outside the package), the versions of Python,
+    CasADi, NumPy and FMPy (the FMI headers), the recipe with its options, the FMI version and
+    the compiler's version. Equal keys give the same generated sources, so a build whose key
+    the manifest or the build cache holds needs no code generation at all."""
+    import numpy as np
+
+    package = Path(__file__).resolve().parents[1]
+    fmpy = importlib.metadata.version("fmpy")
+    identity = {
+        "package": _tree_digest(str(package)),
+        "module": _module_digest(recipe.module),
+        "versions": [sys.version, ca.__version__, np.__version__, fmpy, __version__],
+        "recipe": [recipe.module, recipe.function, repr(sorted(recipe.kwargs.items())),
+                   recipe.attribute, repr(sorted(recipe.options.as_dict().items()))],
+        "fmi_version": fmi_version,
+        "compiler": compiler_version(recipe.options.compiler),
+    }
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode("utf-8")).hexdigest()
+
+
+def _cs_only(recipe: FmuRecipe) -> FmuRecipe:
+    return dataclasses.replace(recipe, options=dataclasses.replace(recipe.options,
+                                                                   model_exchange=False))
+
+
+def _resolve_cache(cache: BuildCache | bool | None) -> BuildCache | None:
+    if cache is True:
+        return default_cache()
+    if cache is False or cache is None:
+        return None
+    if not isinstance(cache, BuildCache):
+        raise ValueError(f"cache = {cache!r}; expected a BuildCache, True or False")
+    return cache
+
+
+# -- one FMU ------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Task:
+    """One FMU to make: its recipe (with the interfaces it gets), key and destination."""
+
     name: str
     recipe: FmuRecipe
-    block: Block
-    sources: Sources
-    seconds: float
+    fmi_version: str
+    key: str
+    path: Path
+    t0: float
+    block: Block | None = None
+    sources: Sources | None = None
 
 
-def _check_versions(fmi_versions: Sequence[str]) -> tuple[str, ...]:
-    versions = tuple(dict.fromkeys(fmi_versions))
-    bad = [v for v in versions if v not in FMI_VERSIONS]
-    if bad or not versions:
-        raise ValueError(f"fmi_versions = {list(fmi_versions)!r}; expected some of "
-                         f"{sorted(FMI_VERSIONS)}")
-    return versions
+def _fresh(fmu_dir: Path, name: str, fmi_version: str, keys: Sequence[str]
+           ) -> dict[str, object] | None:
+    """The manifest entry of an FMU in ``fmu_dir`` built from one of ``keys`` and still there
+    (its GUID matches), else None."""
+    entry = _read_manifest(fmu_dir).get(_manifest_key(name, fmi_version), {})
+    if entry.get("inputs_key") in keys and entry.get("guid") and \
+            fmu_guid(fmu_path(fmu_dir, name, fmi_version)) == entry["guid"]:
+        return entry
+    return None
 
 
-def _prepare(name: str, recipes: Mapping[str, FmuRecipe],
-             fmi_versions: Sequence[str] = ("2.0",)) -> list[_Prepared]:
-    """Build the block and generate its sources for each FMI version from one generation of its
-    CasADi C (CasADi work stays in the calling thread)."""
+def _record(task: _Task, sources: Sources, seconds: float) -> dict[str, object]:
+    return {
+        "inputs_key": task.key,
+        "source_hash": sources.source_hash,
+        "guid": sources.guid,
+        "fmi_version": task.fmi_version,
+        "model_exchange": sources.continuous is not None,
+        "options": task.recipe.options.as_dict(),
+        "compiler": compiler_version(task.recipe.options.compiler),
+        "casadi": ca.__version__,
+        "ptczd_cosim": __version__,
+        "compile_seconds": round(seconds, 3),
+    }
+
+
+def _result(task: _Task, entry: Mapping[str, object], built: bool, from_cache: bool
+            ) -> BuildResult:
+    return BuildResult(task.name, task.path, built, time.perf_counter() - task.t0,
+                       str(entry.get("source_hash", "")), fmi_version=task.fmi_version,
+                       from_cache=from_cache,
+                       model_exchange=bool(entry.get("model_exchange", False)))
+
+
+def _plan(name: str, recipes: Mapping[str, FmuRecipe], fmu_dir: Path, fmi_version: str,
+          model_exchange: bool, force: bool) -> BuildResult | _Task:
+    """What making FMU ``name`` takes: nothing (a :class:`BuildResult`: the FMU in
+    ``fmu_dir`` is fresh) or a :class:`_Task`. Without ``model_exchange`` an FMU that has it
+    serves too."""
     if name not in recipes:
         raise ValueError(f"no FMU named {name!r}; known: {sorted(recipes)}")
     t0 = time.perf_counter()
-    recipe = recipes[name]
-    block = recipe.block()
-    if block.name != name:
-        raise ExportError(f"recipe {name!r} builds a block named {block.name!r}")
-    model = generate_model(block, recipe.options)
-    out = []
-    for version in _check_versions(fmi_versions):
-        sources = generate_sources(block, recipe.options, fmi_version=version, model=model)
-        out.append(_Prepared(name, recipe, block, sources, time.perf_counter() - t0))
-        t0 = time.perf_counter()
-    return out
+    full = recipes[name]
+    recipe = full if model_exchange else _cs_only(full)
+    key = inputs_key(recipe, fmi_version)
+    task = _Task(name, recipe, fmi_version, key, fmu_path(fmu_dir, name, fmi_version), t0)
+    if not force:
+        keys = [key] if model_exchange else [key, inputs_key(full, fmi_version)]
+        entry = _fresh(fmu_dir, name, fmi_version, keys)
+        if entry is not None:
+            return _result(task, entry, False, False)
+    return task
 
 
-def _is_fresh(fmu_dir: Path, prep: _Prepared) -> bool:
-    version = prep.sources.fmi_version
-    entry = _read_manifest(fmu_dir).get(_manifest_key(prep.name, version), {})
-    return (entry.get("source_hash") == prep.sources.source_hash
-            and fmu_guid(fmu_path(fmu_dir, prep.name, version)) == prep.sources.guid)
+def _from_cache(fmu_dir: Path, task: _Task, cache: BuildCache | None) -> BuildResult | None:
+    """Copy the task's FMU from the cache into ``fmu_dir`` (None when it holds none)."""
+    if cache is None:
+        return None
+    task.path.parent.mkdir(parents=True, exist_ok=True)
+    record = cache.get_fmu(task.key, task.path)
+    if record is None or fmu_guid(task.path) != record.get("guid"):
+        return None
+    _update_manifest(fmu_dir, _manifest_key(task.name, task.fmi_version), record)
+    return _result(task, record, True, True)
 
 
-def _build(fmu_dir: Path, prep: _Prepared, force: bool) -> BuildResult:
-    """Compile and pack ``prep`` unless the FMU on disk is fresh (under the FMU's lock)."""
+def _generate(task: _Task, models: dict[str, ModelCode]) -> None:
+    """Build the block and generate the sources (CasADi work: in the calling thread; one
+    generation of the CasADi C serves both FMI versions)."""
+    block = task.recipe.block()
+    if block.name != task.name:
+        raise ExportError(f"recipe {task.name!r} builds a block named {block.name!r}")
+    options = task.recipe.options
+    mkey = f"{task.name}\0{options!r}"
+    if mkey not in models:
+        models[mkey] = generate_model(block, options)
+    task.block = block
+    task.sources = generate_sources(block, options, fmi_version=task.fmi_version,
+                                    model=models[mkey])
+
+
+def _compile(fmu_dir: Path, task: _Task, cache: BuildCache | None,
+             slots: threading.Semaphore | None) -> BuildResult:
+    """Compile and pack a generated task into ``fmu_dir`` (objects through the cache) and
+    store the FMU in the cache."""
+    assert task.block is not None and task.sources is not None
     t0 = time.perf_counter()
-    version = prep.sources.fmi_version
-    path = fmu_path(fmu_dir, prep.name, version)
-    lock = f".{prep.name}.lock" if version == "2.0" else f".fmi3-{prep.name}.lock"
-    with _locked(fmu_dir / lock):
-        fresh = not force and _is_fresh(fmu_dir, prep)
-        if not fresh:
-            export_fmu(prep.block, path, sources=prep.sources)
-            _update_manifest(fmu_dir, _manifest_key(prep.name, version), {
-                "source_hash": prep.sources.source_hash,
-                "guid": prep.sources.guid,
-                "fmi_version": version,
-                "options": prep.recipe.options.as_dict(),
-                "compiler": compiler_version(prep.recipe.options.compiler),
-                "casadi": ca.__version__,
-                "ptczd_cosim": __version__,
-                "compile_seconds": round(time.perf_counter() - t0, 3),
-            })
-    seconds = prep.seconds + time.perf_counter() - t0
-    return BuildResult(prep.name, path, not fresh, seconds, prep.sources.source_hash,
-                       fmi_version=version)
+    export_fmu(task.block, task.path, sources=task.sources, cache=cache, slots=slots)
+    record = _record(task, task.sources, time.perf_counter() - t0)
+    _update_manifest(fmu_dir, _manifest_key(task.name, task.fmi_version), record)
+    if cache is not None:
+        cache.put_fmu(task.key, task.path, record)
+    return _result(task, record, True, False)
+
+
+def _dir_lock(fmu_dir: Path, name: str, fmi_version: str) -> Path:
+    return fmu_dir / (f".{name}.lock" if fmi_version == "2.0" else f".fmi3-{name}.lock")
 
 
 def ensure_fmu(
@@ -304,12 +425,15 @@ def ensure_fmu(
     force: bool = False,
     catalogue: Mapping[str, FmuRecipe] | None = None,
     fmi_version: str = "2.0",
+    model_exchange: bool = True,
+    cache: BuildCache | bool | None = True,
 ) -> BuildResult:
     """Make sure ``<fmu_dir>/<name>.fmu`` (or, for FMI 3.0, ``<fmu_dir>/fmi3/<name>.fmu``)
     exists and is built from the current sources.
 
     This is what a simulation calls before it loads a project FMU: a missing or stale FMU is
-    built, an up-to-date one is left alone.
+    taken from the build cache or built (and then stored there), an up-to-date one is left
+    alone.
 
     Parameters
     ----------
@@ -318,11 +442,18 @@ def ensure_fmu(
     fmu_dir : path-like-like
         Folder of the FMUs (created if needed).
     force : bool
-        Rebuild even when the cache says the FMU is up to date.
+        Rebuild (compile, without the build cache's FMUs or objects) even when up to date.
     catalogue : Mapping, optional
         Recipes to use instead of :data:`CATALOGUE`.
     fmi_version : {"2.0", "3.0"}
         The FMI version of the FMU.
+    model_exchange : bool
+        The FMU must carry the Model Exchange interface (a block with a continuous-time form).
+        False: a Co-Simulation FMU is enough (one with Model Exchange serves as well; a new
+        one is built without it).
+    cache : BuildCache, True or False
+        The build cache (True: :func:`~ptczd_cosim.fmu.cache.default_cache`, the user's;
+        False: none).
 
     Returns
     -------
@@ -335,8 +466,32 @@ def ensure_fmu(
     ExportError
         If the builder is not available or the compilation fails.
     """
-    (prep,) = _prepare(name, CATALOGUE if catalogue is None else catalogue, (fmi_version,))
-    return _build(Path(fmu_dir), prep, force)
+    fmu_dir = Path(fmu_dir)
+    recipes = CATALOGUE if catalogue is None else catalogue
+    cache_ = None if force else _resolve_cache(cache)
+    with file_lock(_dir_lock(fmu_dir, name, fmi_version)):
+        planned = _plan(name, recipes, fmu_dir, _check_versions((fmi_version,))[0],
+                        model_exchange, force)
+        if isinstance(planned, BuildResult):
+            return planned
+        if cache_ is None:
+            _generate(planned, {})
+            return _compile(fmu_dir, planned, None, None)
+        with cache_.lock(planned.key):
+            hit = _from_cache(fmu_dir, planned, cache_)
+            if hit is not None:
+                return hit
+            _generate(planned, {})
+            return _compile(fmu_dir, planned, cache_, None)
+
+
+def _check_versions(fmi_versions: Sequence[str]) -> tuple[str, ...]:
+    versions = tuple(dict.fromkeys(fmi_versions))
+    bad = [v for v in versions if v not in FMI_VERSIONS]
+    if bad or not versions:
+        raise ValueError(f"fmi_versions = {list(fmi_versions)!r}; expected some of "
+                         f"{sorted(FMI_VERSIONS)}")
+    return versions
 
 
 def build_all(
@@ -344,22 +499,30 @@ def build_all(
     fmu_dir: str | os.PathLike[str] = DEFAULT_FMU_DIR,
     *,
     force: bool = False,
-    jobs: int = 2,
+    jobs: int | None = None,
     keep_going: bool = False,
     catalogue: Mapping[str, FmuRecipe] | None = None,
     fmi_versions: Sequence[str] = ("2.0",),
+    model_exchange: bool = True,
+    cache: BuildCache | bool | None = True,
+    progress: Callable[[BuildResult], None] | None = None,
 ) -> list[BuildResult]:
     """:func:`ensure_fmu` for each of ``names`` (default: the whole catalogue) and each of
-    ``fmi_versions`` (the versions of one FMU share one generation of its C).
+    ``fmi_versions``, with up to ``jobs`` compilers at once (default: every core).
 
-    Blocks and sources are made one after the other; the stale FMUs are then compiled by up
-    to ``jobs`` threads (each compilation runs gcc in subprocesses).
+    The FMUs that are fresh in ``fmu_dir`` or held by the cache are done first; the others'
+    blocks and sources are then made one after the other in this thread (CasADi), each handed
+    to the compiling threads as soon as it is generated (the versions of one FMU share one
+    generation of its C, and the build cache compiles that C once for both). An FMU another
+    process is building is waited for last and then taken from the cache.
 
     Parameters
     ----------
     keep_going : bool
         Return a :class:`BuildResult` with ``error`` set for an FMU that failed instead of
         raising, and build the others.
+    progress : callable, optional
+        Called with each :class:`BuildResult` as its FMU is done (from this thread).
 
     Returns
     -------
@@ -367,34 +530,121 @@ def build_all(
         In the order of ``names``, and for each name in the order of ``fmi_versions``.
     """
     recipes = CATALOGUE if catalogue is None else catalogue
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
     if jobs < 1:
         raise ValueError(f"jobs = {jobs}; expected >= 1")
     fmu_dir = Path(fmu_dir)
     order = list(names) if names else list(recipes)
     versions = _check_versions(fmi_versions)
-    prepared: list[_Prepared] = []
-    failed: dict[tuple[str, str], BuildResult] = {}
-    for name in order:
-        try:
-            prepared.extend(_prepare(name, recipes, versions))
-        except ExportError as exc:
-            if not keep_going:
-                raise
-            for v in versions:
-                failed[name, v] = BuildResult(name, fmu_path(fmu_dir, name, v), False, 0.0, "",
-                                              str(exc), v)
+    cache_ = None if force else _resolve_cache(cache)
+    done: dict[tuple[str, str], BuildResult] = {}
 
-    def build_one(prep: _Prepared) -> BuildResult:
-        try:
-            return _build(fmu_dir, prep, force)
-        except ExportError as exc:
-            if not keep_going:
-                raise
-            v = prep.sources.fmi_version
-            return BuildResult(prep.name, fmu_path(fmu_dir, prep.name, v), False, prep.seconds,
-                               prep.sources.source_hash, str(exc), v)
+    def finish(name: str, version: str, res: BuildResult) -> None:
+        done[name, version] = res
+        if progress is not None:
+            progress(res)
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        done = {(p.name, p.sources.fmi_version): r
-                for p, r in zip(prepared, pool.map(build_one, prepared), strict=True)}
-    return [done.get((name, v)) or failed[name, v] for name in order for v in versions]
+    def failure(name: str, version: str, exc: ExportError, t0: float) -> BuildResult:
+        if not keep_going:
+            raise exc
+        return BuildResult(name, fmu_path(fmu_dir, name, version), False,
+                           time.perf_counter() - t0, "", str(exc), version)
+
+    slots = threading.Semaphore(jobs)
+    models: dict[str, ModelCode] = {}
+    with ThreadPoolExecutor(max_workers=2 * jobs + 1) as pool:
+        pending: dict[Future[BuildResult], _Task] = {}
+
+        def collect(block: bool) -> None:
+            ready = [f for f in pending if f.done()] if not block else \
+                list(wait(pending, return_when=FIRST_COMPLETED).done)
+            for fut in ready:
+                task = pending.pop(fut)
+                try:
+                    res = fut.result()
+                except ExportError as exc:
+                    res = failure(task.name, task.fmi_version, exc, task.t0)
+                finish(task.name, task.fmi_version, res)
+
+        def compile_and_release(task: _Task, held: ExitStack) -> BuildResult:
+            # the locks go as soon as the FMU is in place (in the compiling thread: the main
+            # thread may be waiting for another process's lock, which may wait for these)
+            with held:
+                return _compile(fmu_dir, task, cache_, slots)
+
+        deferred: list[_Task] = []
+        todo: list[_Task] = []
+        for name in order:
+            for version in versions:
+                try:
+                    planned = _plan(name, recipes, fmu_dir, version, model_exchange, force)
+                except ExportError as exc:
+                    finish(name, version, failure(name, version, exc, time.perf_counter()))
+                    continue
+                if isinstance(planned, BuildResult):
+                    finish(name, version, planned)
+                else:
+                    todo.append(planned)
+
+        # the models kept as MX (a root finder inside: their C is the largest and takes the
+        # longest compile) are generated first, so that their compiles overlap the rest
+        todo.sort(key=lambda task: task.recipe.options.expand)
+
+        def start(task: _Task, wait_for_lock: bool) -> bool:
+            """Take the task's locks (the folder's, the cache key's), then copy it from the
+            cache or generate it and hand it to a compiling thread. False: another process
+            holds a lock (not waiting)."""
+            held = ExitStack()
+            if not _try_lock(held, _dir_lock(fmu_dir, task.name, task.fmi_version),
+                             wait_for_lock) or (cache_ is not None and not _try_lock(
+                                 held, cache_.lock_path(task.key),
+                                 wait_for_lock)):
+                held.close()
+                return False
+            try:
+                hit = _from_cache(fmu_dir, task, cache_)
+                if hit is not None:
+                    held.close()
+                    finish(task.name, task.fmi_version, hit)
+                    return True
+                _generate(task, models)
+            except ExportError as exc:
+                held.close()
+                finish(task.name, task.fmi_version,
+                       failure(task.name, task.fmi_version, exc, task.t0))
+                return True
+            except BaseException:
+                held.close()
+                raise
+            pending[pool.submit(compile_and_release, task, held)] = task
+            return True
+
+        for task in todo:
+            if not start(task, wait_for_lock=False):
+                deferred.append(task)
+            collect(block=False)
+        for task in deferred:
+            # another process is making it: wait for it (holding no lock), then take it
+            fresh = _plan(task.name, recipes, fmu_dir, task.fmi_version, model_exchange,
+                          force)
+            if isinstance(fresh, BuildResult):
+                finish(task.name, task.fmi_version, fresh)
+            else:
+                start(fresh, wait_for_lock=True)
+            collect(block=False)
+        while pending:
+            collect(block=True)
+    return [done[name, v] for name in order for v in versions]
+
+
+def _try_lock(stack: ExitStack, lock_file: Path, block: bool) -> bool:
+    """Take an exclusive lock on ``lock_file``, released when ``stack`` closes; without
+    ``block``, False when another process holds it."""
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    fh = stack.enter_context(open(lock_file, "a+"))
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | (0 if block else fcntl.LOCK_NB))
+    except BlockingIOError:
+        return False
+    stack.callback(fcntl.flock, fh, fcntl.LOCK_UN)
+    return True
