@@ -303,6 +303,20 @@ def test_model_structure_from_sparsity(built):
     assert md.defaultExperiment.stepSize == "0.01" or float(md.defaultExperiment.stepSize) == 0.01
 
 
+def test_every_fmu_carries_a_complete_default_experiment(built, tmp_path):
+    """start, stop, tolerance and step size in the ``DefaultExperiment`` of every built FMU, in
+    both FMI versions, read by fmpy (an independent parser), equal to the block's values."""
+    for name, (block, path) in built.items():
+        paths = [path, export_fmu(block, tmp_path / f"{name}3.fmu", fmi_version="3.0")] \
+            if name == "toy" else [path]
+        for fmu in paths:
+            de = read_model_description(str(fmu)).defaultExperiment
+            got = [de.startTime, de.stopTime, de.tolerance, de.stepSize]
+            assert None not in got, (name, fmu, got)
+            assert [float(v) for v in got] == [0.0, block.default_stop,
+                                              block.default_tolerance, block.default_step]
+
+
 @pytest.mark.parametrize(("unit", "exponents"), [
     ("m/s2", {"m": 1, "s": -2}), ("N.m", {"kg": 1, "m": 2, "s": -2}),
     ("rad/s", {"rad": 1, "s": -1}),
@@ -665,12 +679,20 @@ def test_cli_build_lists_and_builds(tmp_path, capsys):
 
     assert main(["build", "--list"]) == 0
     assert "reference" in capsys.readouterr().out
-    assert main(["build", "reference", "--fmu-dir", str(tmp_path)]) == 0
-    assert main(["build", "reference", "--fmu-dir", str(tmp_path)]) == 0
+    cache = ["--cache-dir", str(tmp_path / "cache")]
+    assert main(["build", "reference", "--fmu-dir", str(tmp_path), *cache]) == 0
+    assert main(["build", "reference", "--fmu-dir", str(tmp_path), *cache]) == 0
     out = capsys.readouterr().out.splitlines()
-    # FMI 2.0 and FMI 3.0 (fmus/fmi3/) by default, then both from the cache
+    # FMI 2.0 and FMI 3.0 (fmus/fmi3/) by default (in the order they finish), then both up
+    # to date in the folder
     assert [line.split()[0] for line in out] == ["built", "built", "unchanged", "unchanged"]
-    assert "fmi3/reference.fmu" in out[1] and "fmi3" not in out[0]
+    assert sorted("fmi3/reference.fmu" in line for line in out[:2]) == [False, True]
+    # another folder takes both from the build cache; --no-cache compiles them again
+    assert main(["build", "reference", "--fmu-dir", str(tmp_path / "b"), *cache]) == 0
+    assert main(["build", "reference", "--fmu-dir", str(tmp_path / "c"), "--no-cache"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in out] == ["cached", "cached", "built", "built"]
+    assert main(["build", "reference", "--no-cache", *cache]) == 2
     assert main(["build", "nope", "--fmu-dir", str(tmp_path)]) == 2
     assert main(["build", "reference", "--option", "reference=3"]) == 2
 

@@ -152,6 +152,10 @@ class Block:
         Messages for the non-zero status codes.
     default_step, default_stop : float
         Default communication step and stop time in s (the FMU's ``DefaultExperiment``).
+    default_tolerance : float
+        Default relative tolerance of an integrator of the block's continuous-time form (the
+        ``DefaultExperiment`` tolerance; an importer that integrates the Model Exchange
+        interface takes it; the Co-Simulation step does not depend on it).
     metadata : Mapping
         Free-form facts for the record (build options, parameter sets, source references).
     derivative : casadi.Function or None
@@ -173,6 +177,7 @@ class Block:
     status_messages: tuple[str, ...] = ()
     default_step: float = 1e-3
     default_stop: float = 10.0
+    default_tolerance: float = 1e-6
     metadata: Mapping[str, object] = field(default_factory=dict)
     derivative: ca.Function | None = None
     continuous_output: ca.Function | None = None
@@ -206,6 +211,9 @@ class Block:
                 )
             self._check_sig(self.continuous_output, [1, nx, nu, np_], [ny, nx],
                             "continuous_output(t, x, u, p)")
+        if not 0 < self.default_tolerance < 1:
+            raise ValueError(f"block {self.name!r}: default_tolerance {self.default_tolerance}; "
+                             "expected in (0, 1)")
         if not (self.default_step > 0 and self.default_stop > 0):
             raise ValueError(
                 f"block {self.name!r}: default_step {self.default_step} and default_stop "

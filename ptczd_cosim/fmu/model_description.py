@@ -238,7 +238,7 @@ def model_description_xml(
         root,
         "DefaultExperiment",
         {"startTime": "0.0", "stopTime": _fmt(block.default_stop),
-         "stepSize": _fmt(block.default_step)},
+         "tolerance": _fmt(block.default_tolerance), "stepSize": _fmt(block.default_step)},
     )
 
     mv = ET.SubElement(root, "ModelVariables")

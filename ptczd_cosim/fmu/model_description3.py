@@ -124,7 +124,7 @@ def model_description3_xml(
 
     ET.SubElement(root, "DefaultExperiment", {
         "startTime": "0.0", "stopTime": _fmt(block.default_stop),
-        "stepSize": _fmt(block.default_step)})
+        "tolerance": _fmt(block.default_tolerance), "stepSize": _fmt(block.default_step)})
 
     mv = ET.SubElement(root, "ModelVariables")
     tunable = np.asarray(tunable, dtype=bool)
