@@ -15,6 +15,10 @@ For each FMU (default: the five of the paper's systems) it reports, side by side
 * the output of ``fmpy.validation.validate_fmu``.
 
 Times are the best of ``--repeats`` runs (wall clock, ``time.perf_counter``).
+
+``--against DIR`` also times ``DIR/<name>.fmu`` (FMUs built by another checkout, e.g. an older
+commit's ``ptczd-cosim build --fmu-dir DIR``) in the same process, the two alternating repeat
+by repeat, and prints the ratio of this checkout's step time to that one's.
 """
 
 from __future__ import annotations
@@ -60,7 +64,11 @@ def build_times(name: str, fmu_dir: Path) -> dict[str, float]:
             "cold": cold.seconds, "cached": cached.seconds}
 
 
-def step_times(name: str, path: Path, steps: int, repeats: int) -> dict[str, float]:
+def run_fmu(name: str, path: Path, steps: int, with_io: bool = True,
+            keep: bool = False) -> np.ndarray | None:
+    """``steps`` steps of the FMU at ``path`` through fmpy's ``FMU2Slave`` with the block's
+    default inputs (with ``with_io``: ``setReal`` before and ``getReal`` after each
+    ``doStep``); with ``keep``, the outputs of every step."""
     block = CATALOGUE[name].block()
     h = block.default_step
     unzip = extract(str(path))
@@ -68,26 +76,36 @@ def step_times(name: str, path: Path, steps: int, repeats: int) -> dict[str, flo
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     in_vr = [vrs[v] for v in block.input_names]
     out_vr = [vrs[v] for v in block.output_names]
+    u_list = list(block.default_inputs())
+    rows = []
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(steps):
+            if with_io and in_vr:
+                fmu.setReal(in_vr, u_list)
+            fmu.doStep(k * h, h)
+            if with_io:
+                y = fmu.getReal(out_vr)
+                if keep:
+                    rows.append(y)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    return np.asarray(rows, dtype=float) if keep else None
+
+
+def step_times(name: str, path: Path, steps: int, repeats: int) -> dict[str, float]:
+    block = CATALOGUE[name].block()
+    h = block.default_step
     u = block.default_inputs()
-    u_list = list(u)
 
     def fmu_run(with_io: bool) -> None:
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        fmu.instantiate()
-        try:
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            for k in range(steps):
-                if with_io and in_vr:
-                    fmu.setReal(in_vr, u_list)
-                fmu.doStep(k * h, h)
-                if with_io:
-                    fmu.getReal(out_vr)
-        finally:
-            fmu.terminate()
-            fmu.freeInstance()
+        run_fmu(name, path, steps, with_io)
 
     p = block.default_parameters()
     x0 = np.asarray(block.init(p), dtype=float).ravel()
@@ -105,13 +123,41 @@ def step_times(name: str, path: Path, steps: int, repeats: int) -> dict[str, flo
     }
 
 
+def compare(names: list[str], against: Path, steps: int, repeats: int) -> int:
+    """Step time of this checkout's FMUs against those in ``against``, interleaved."""
+    missing = [n for n in names if not (against / f"{n}.fmu").is_file()]
+    if missing:
+        print(f"error: {against} has no {', '.join(f'{n}.fmu' for n in missing)}",
+              file=sys.stderr)
+        return 2
+    print(f"{'FMU':20s} {'this':>10s} {'against':>10s} {'ratio':>7s}")
+    print(f"{'':20s} {'us/step':>10s} {'us/step':>10s} {'':>7s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        ours = Path(tmp)
+        for name in names:
+            ensure_fmu(name, ours, model_exchange=False)
+            best = {"this": float("inf"), "against": float("inf")}
+            for _ in range(repeats):  # alternate, so that a change of load hits both
+                best["this"] = min(best["this"], step_times(
+                    name, ours / f"{name}.fmu", steps, 1)["fmpy_io"])
+                best["against"] = min(best["against"], step_times(
+                    name, against / f"{name}.fmu", steps, 1)["fmpy_io"])
+            print(f"{name:20s} {best['this'] * 1e6:10.1f} {best['against'] * 1e6:10.1f} "
+                  f"{best['this'] / best['against']:7.3f}", flush=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", default=list(PROJECT_FMUS),
                         help=f"FMUs of the catalogue (default: {' '.join(PROJECT_FMUS)})")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--against", type=Path, default=None,
+                        help="folder of FMUs of the same names to time side by side")
     args = parser.parse_args(argv)
+    if args.against is not None:
+        return compare(args.names, args.against, args.steps, args.repeats)
 
     with tempfile.TemporaryDirectory() as tmp:
         fmu_dir = Path(tmp)
