@@ -222,6 +222,7 @@ class Master:
         self._stack: contextlib.ExitStack | None = None
         self._runner: PythonRunner | FastRunner | None = None
         self._failure: StepFailure | None = None
+        self._last_values: np.ndarray | None = None
         self._j = self._n_steps = self._n_rows = 0
         self.runs = 0
 
@@ -311,6 +312,7 @@ class Master:
     def _free_runner(self) -> None:
         if self._runner is not None:
             runner, self._runner = self._runner, None
+            self._last_values = np.array(runner.v, dtype=np.float64)
             runner.free_states()
 
     @property
@@ -442,6 +444,16 @@ class Master:
         if self._j == self._n_steps:
             self._free_runner()
         return True
+
+    def slot_values(self, slots: np.ndarray) -> np.ndarray:
+        """The current values of the plan's slots ``slots`` (indices of
+        :meth:`~.plan.Plan.slot`) in the running engine: the outputs at :attr:`time`, for a
+        caller that steps the run and exchanges values between steps."""
+        if self._runner is None:
+            if self._last_values is None:
+                raise SimulationError("no run yet (call initialize() first)")
+            return self._last_values[slots]  # the values the run ended with
+        return np.asarray(self._runner.v, dtype=np.float64)[slots]
 
     def step(self) -> bool:
         """One communication step, ``t_j -> t_{j+1}``; False if the run stopped."""
