@@ -57,6 +57,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
              "unchanged in libcosim and fmpy"),
     "verify": ("ptczd_cosim.verify.cli", "certified checks of the paper's stability conditions"),
     "run": ("ptczd_cosim.master.cli", "co-simulate an SSP system (.ssp or .ssd) into CSV/NPZ"),
+    "robot": ("ptczd_cosim.ros.cli", "the robot end of a DDS loop: the plant side of a system "
+              "paced in real time on ROS 2 topics"),
+    "controller": ("ptczd_cosim.ros.controller_cli", "the controller end of a DDS loop: the "
+                   "controller side of a system driven by the robot's ROS 2 topics"),
     "sweep": ("ptczd_cosim.sweep.cli", "parameter sweeps and Monte Carlo studies of a scenario"),
     "paper": ("ptczd_cosim.paper", "run the paper's studies and write tables, figures, report"),
 }

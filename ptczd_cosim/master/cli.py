@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "parse_params"]
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -77,6 +77,38 @@ def register(parser: argparse.ArgumentParser) -> None:
         help="compiled fast path, Python engine, or fast when gcc is available",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the run in real time: one communication step per period of "
+                        "the monotonic clock (absolute deadlines); prints and records the "
+                        "timing (wake-up latency, compute time, missed deadlines)")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="P", nargs="?",
+                        const=80, help="with --realtime: ask for SCHED_FIFO at priority P "
+                        "(default 80) and locked memory; says so when the OS refuses")
+    parser.add_argument("--mcap", type=Path, default=None,
+                        help="also write the result as an MCAP file with ROS 2 encodings, "
+                        "topics as the binding --dds declares them")
+    parser.add_argument("--dds", type=Path, default=None, metavar="BINDING.toml",
+                        help="the topics of --mcap (see ptczd-cosim robot)")
+
+
+def parse_params(items: list[str]) -> dict[str, float]:
+    """``COMP.VAR=VALUE`` items (``--param``) as a mapping; InputError for a malformed or
+    repeated one."""
+    from ..errors import InputError
+
+    params: dict[str, float] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise InputError(f"--param {item!r}: expected COMP.VAR=VALUE with a number")
+        if key in params:
+            raise InputError(f"--param {key}: given twice ({params[key]!r} and {value})")
+        params[key] = number
+    return params
 
 
 def run(args: argparse.Namespace) -> int:
@@ -105,41 +137,56 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not k.isdigit() or int(k) < 1:
             raise InputError(f"--rate {item!r}: expected COMP=K with an integer K >= 1")
         rates[comp] = int(k)
-    params = {}
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        try:
-            number = float(value)
-        except ValueError:
-            sep = ""
-        if not sep:
-            raise InputError(f"--param {item!r}: expected COMP.VAR=VALUE with a number")
-        if key in params:
-            raise InputError(f"--param {key}: given twice ({params[key]!r} and {value})")
-        params[key] = number
+    params = parse_params(args.param)
     out = check_output_file(args.out, (".csv", ".npz"))
+    if args.rt_priority is not None and not args.realtime:
+        raise InputError("--rt-priority: only with --realtime")
+    if args.mcap is not None and args.dds is None:
+        raise InputError("--mcap: needs --dds BINDING.toml (the topics and their fields)")
+    mcap = None if args.mcap is None else check_output_file(args.mcap, (".mcap",))
     fast = {"fast": True, "python": False, "auto": "auto"}[args.engine]
-    result = simulate(
-        args.system,
-        args.stop_time,
-        args.step,
+    options = dict(
         start_time=args.start_time,
         algorithm=args.algorithm,
         rates=rates,
         record=args.record,
         record_every=args.record_every,
-        parameters=params,
         iterate=args.iterate,
         retry=args.retry,
         fast=fast,
-        progress=not args.no_progress and sys.stderr.isatty(),
     )
+    if args.realtime:
+        from ..realtime.clock import PeriodLog
+        from ..realtime.paced import run_paced
+        from .simulation import Master
+
+        with Master(args.system, stop_time=args.stop_time, step=args.step, **options) as m:
+            result = run_paced(m, params, rt_priority=args.rt_priority)
+        rt = result.metadata["realtime"]
+        print(f"ptczd-cosim run: {PeriodLog.describe(rt)}; {rt['rt']}", file=sys.stderr)
+    else:
+        result = simulate(
+            args.system,
+            args.stop_time,
+            args.step,
+            parameters=params,
+            progress=not args.no_progress and sys.stderr.isatty(),
+            **options,
+        )
     target = out if result.completed else failed_name(out)
     target.parent.mkdir(parents=True, exist_ok=True)
     if target.suffix == ".csv":
         result.to_csv(target)
     else:
         result.to_npz(target)
+    if mcap is not None:
+        from ..ros.config import load_binding
+        from ..ros.recording import write_mcap
+        from ..ssp import open_system
+
+        with open_system(args.system) as (structure, _):
+            binding = load_binding(args.dds, structure)
+        write_mcap(result, binding, mcap if result.completed else failed_name(mcap))
     if not result.completed:
         reason = " ".join(str(result.reason).split())
         print(f"ptczd-cosim run: stopped at t = {result.stop_time} s: {reason}; the "

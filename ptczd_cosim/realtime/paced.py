@@ -61,24 +61,30 @@ class interrupt_flag:  # noqa: N801 - a context manager used as a flag
 
 
 def with_timing(result: SimulationResult, log: PeriodLog, extra: Mapping[str, object],
-                first_row: int = 1) -> SimulationResult:
+                first_row: int = 1, columns: Mapping[str, np.ndarray] | None = None
+                ) -> SimulationResult:
     """``result`` with the summary of ``log`` (and ``extra``) in ``metadata["realtime"]`` and,
-    when it has one row per period after ``first_row``, the per-period columns."""
+    when it has one row per period after ``first_row``, the per-period columns (those of
+    :data:`TIMING_COLUMNS` and ``columns``: name -> one value per period)."""
     summary = {**log.summary(), **extra}
     metadata = {**result.metadata, "realtime": summary}
     data = result.data
     n = log.count
     if len(data) - first_row >= n and result.metadata.get("record_every", 1) == 1:
-        new = np.zeros(len(data), dtype=data.dtype.descr + [(c, np.float64)
-                                                            for c in TIMING_COLUMNS])
+        columns = dict(columns or {})
+        new = np.zeros(len(data), dtype=data.dtype.descr + [
+            (c, np.float64) for c in (*TIMING_COLUMNS, *columns)])
         for name in data.dtype.names:
             new[name] = data[name]
         rows = slice(first_row, first_row + n)
         new["rt.latency"][rows] = log.latency_ns[:n] / 1e9
         new["rt.compute"][rows] = log.compute_ns[:n] / 1e9
         new["rt.missed"][rows] = log.missed[:n]
+        for c, values in columns.items():
+            new[c][rows] = values[:n]
         data = new
-    units = {**result.units, "rt.latency": "s", "rt.compute": "s", "rt.missed": ""}
+    units = {**result.units, "rt.latency": "s", "rt.compute": "s", "rt.missed": "",
+             **{c: "" for c in (columns or {})}}
     return dataclasses.replace(result, data=data, metadata=metadata, units=units)
 
 

@@ -87,7 +87,8 @@ class Part:
     stop_time, step : float, optional
         As for :class:`~ptczd_cosim.master.Master`.
     record : sequence of str, optional
-        Recorded variables (default: every output of the part); :attr:`outputs` are added.
+        Recorded variables (default: every output of the part); ``outputs`` and ``inputs``
+        are added.
     fast : bool or "auto"
         The master's engine.
     """
@@ -115,11 +116,17 @@ class Part:
             structure, base = stack.enter_context(open_system(self.path))
             self.structure = structure
             sub = sub_structure(structure, self.components)
-            record = (None if self._record is None
-                      else list(dict.fromkeys([*self._record, *self.output_names])))
-            master = Master(sub, base=base, stop_time=self._stop_time, step=self._step,
-                            record=record, fast=self._fast)
-            self.master = stack.enter_context(master)
+            def load(record):
+                return Master(sub, base=base, stop_time=self._stop_time, step=self._step,
+                              record=record, fast=self._fast)
+
+            if self._record is None:  # every output, and the inputs given from outside
+                with load(None) as probe:
+                    record = list(probe.system.record)
+            else:
+                record = list(self._record)
+            record = list(dict.fromkeys([*record, *self.output_names, *self.input_names]))
+            self.master = stack.enter_context(load(record))
             self._bind()
         except BaseException:
             stack.close()

@@ -41,7 +41,7 @@ __all__ = ["run_robot"]
 def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
               stop_time: float | None = None, domain: int | None = None,
               parameters: Mapping[str, float] | None = None, rt_priority: int | None = None,
-              lead: float = 0.05) -> SimulationResult:
+              lead: float = 0.05, realtime: bool = True) -> SimulationResult:
     """Run the robot side of ``system`` paced in real time over DDS.
 
     Parameters
@@ -52,6 +52,10 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
         Ask for ``SCHED_FIFO`` at this priority and locked memory.
     lead : float
         Seconds from the first command to the first deadline.
+    realtime : bool
+        Pace the periods (True); False: lockstep, each period waits for its command (up to the
+        watchdog), as fast as the two ends go. Lockstep gives the numbers of
+        :func:`~ptczd_cosim.realtime.split.run_split` bit for bit.
 
     Returns
     -------
@@ -92,21 +96,27 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
             silent = 0
             n_done = 0
             for k in range(n):
-                deadline = pacer.deadline(k)
-                wake = pacer.wait(k)
+                deadline = pacer.deadline(k) if realtime else monotonic_ns()
+                wake = pacer.wait(k) if realtime else deadline
                 if stop:
                     out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
                     break
                 side.publish(k)
                 inbox.poll()
                 want = side.stamp(k)
+                if not realtime and k:  # lockstep: wait for this period's command
+                    give_up = monotonic_ns() + b.watchdog_periods * h_ns
+                    while (inbox.newest_complete_not_after(want) != want and not stop
+                           and monotonic_ns() < give_up):
+                        side.node.wait(min(h_ns, give_up - monotonic_ns()))
+                        inbox.poll()
                 stamp = inbox.newest_complete_not_after(want) if k else None
                 if stamp is not None:
                     inbox.use(u, stamp)  # the newest command not for a later period
                 fresh = k == 0 or stamp == want
                 if not fresh:
                     late[k] = True
-                    silent += 1
+                    silent += 1 if realtime else b.watchdog_periods
                 else:
                     silent = 0
                 part.set_inputs(u)
@@ -129,17 +139,19 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                     break
         out.facts = {"rt": "not requested" if rt is None else rt.describe(),
                      "side": "robot", "domain": side.node.domain,
+                     "paced": bool(realtime),
                      "commands_late": int(late[:n_done].sum()),
                      "loop_misses": int((late[:n_done] | log.missed[:n_done]).sum()),
                      "topics": inbox.report(), "rejected": inbox.errors}
         result = part.result()
-    return finish(result, log, out)
+    return finish(result, log, out, {"rt.command_late": late})
 
 
-def finish(result: SimulationResult, log: PeriodLog, out: LoopOutcome) -> SimulationResult:
-    """The side's result with its timing and counters, stopped with the reason unless the
-    loop completed."""
-    result = with_timing(result, log, out.facts)
+def finish(result: SimulationResult, log: PeriodLog, out: LoopOutcome,
+           columns: dict[str, np.ndarray] | None = None) -> SimulationResult:
+    """The side's result with its timing and counters (and per-period ``columns``), stopped
+    with the reason unless the loop completed."""
+    result = with_timing(result, log, out.facts, columns=columns)
     if out.status != "completed":
         result = dataclasses.replace(result, status="stopped", reason=out.reason,
                                      stop_time=float(result.time[-1]))

@@ -1,0 +1,19 @@
+"""``ptczd-cosim controller SYSTEM --dds BINDING.toml --out c.csv``: the controller end of a
+DDS loop (:func:`~.controller.run_controller`; arguments in :mod:`.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from .cli import register_common, run_side
+
+__all__ = ["register", "run"]
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    register_common(parser, "controller")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``ptczd-cosim controller``: the controller end."""
+    return run_side(args, "controller")
