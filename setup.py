@@ -4,4 +4,4 @@ top-level ``models/`` folder shipped as package data (see pyproject.toml)."""
 from setuptools import find_packages, setup
 
 setup(packages=[*find_packages(include=["ptczd_cosim*"]), "ptczd_cosim.models",
-                "ptczd_cosim.models.sweeps"])
+                "ptczd_cosim.models.sweeps", "ptczd_cosim.models.dds"])

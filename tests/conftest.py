@@ -90,6 +90,24 @@ def project_models(fmu_dir) -> Path:
     return models
 
 
+#: the FMUs of the CDR Lissajous scenario (models/cdr_lissajous.ssd)
+LISSAJOUS_FMUS = ("reference", "ptczd_controller", "cdr_plant", "sensor")
+
+
+@pytest.fixture(scope="session")
+def lissajous_models(fmu_dir) -> Path:
+    """A copy of the checkout's ``models/`` next to :func:`fmu_dir` with only the FMUs of the
+    CDR Lissajous scenario built (the DDS loop's tests need no other)."""
+    from ptczd_cosim.fmu.build import ensure_fmu
+
+    for name in LISSAJOUS_FMUS:
+        ensure_fmu(name, fmu_dir)
+    models = fmu_dir.parent / "lissajous_models"  # its SSDs' ../fmus is fmu_dir
+    if not models.exists():
+        shutil.copytree(REPO / "models", models)
+    return models
+
+
 def _checkout_files() -> set[Path]:
     return {p for d in ("fmus", "models") for p in (REPO / d).rglob("*") if p.is_file()}
 

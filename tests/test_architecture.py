@@ -165,11 +165,11 @@ def _local(folder: Path) -> set[str]:
 
 @pytest.mark.parametrize(("folder", "groups"), [
     # the package: its dependencies or an extra (an optional feature)
-    ("ptczd_cosim", ("dependencies", "all", "parquet")),
+    ("ptczd_cosim", ("dependencies", "all", "parquet", "ros")),
     # the suite runs with what ``pip install .[test]`` installs
-    ("tests", ("dependencies", "all", "test")),
-    ("benchmarks", ("dependencies", "all", "bench")),
-    ("examples", ("dependencies", "all", "libcosim")),
+    ("tests", ("dependencies", "all", "ros", "test")),
+    ("benchmarks", ("dependencies", "all", "ros", "bench")),
+    ("examples", ("dependencies", "all", "libcosim", "ros")),
     ("docs", ("dependencies", "all", "docs")),
 ])
 def test_every_third_party_import_is_declared(folder, groups):
