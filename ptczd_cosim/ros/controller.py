@@ -91,7 +91,6 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         else:
             side.publish(0)  # the command at t0
             inbox.last_arrival_ns = monotonic_ns() + int(b.startup_timeout * 1e9) - watchdog_ns
-            seen_robot = True
             while not part.done:
                 if stop:
                     out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
@@ -99,23 +98,23 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
                 inbox.poll()
                 stamp = inbox.complete()
                 if stamp is None:
-                    now = monotonic_ns()
-                    if now - inbox.last_arrival_ns > watchdog_ns:
-                        detected_after_ns = now - inbox.last_arrival_ns
-                        out.status = "stopped"
-                        out.reason = (f"watchdog: no sample from the robot for "
-                                      f"{detected_after_ns / 1e6:.1f} ms (> {b.watchdog_periods}"
-                                      f" periods) after t = "
-                                      f"{side.t0 + part.point * side.h:g} s; holding the last "
-                                      "command")
-                        break
-                    if not side.node.wait(min(h_ns, inbox.last_arrival_ns + watchdog_ns
-                                              - now + 1)):
-                        if seen_robot and side.node.writers_matched() == 0:
+                    silent_ns = monotonic_ns() - inbox.last_arrival_ns
+                    if silent_ns > watchdog_ns or not side.node.wait(
+                            min(h_ns, watchdog_ns - silent_ns + 1)):
+                        if side.node.peer_left():  # gone, not silent
                             out.status = "stopped"
                             out.reason = (f"the robot left at t = "
                                           f"{side.t0 + part.point * side.h:g} s (its writers "
-                                          "disappeared)")
+                                          "and readers disappeared)")
+                            break
+                        if silent_ns > watchdog_ns:
+                            detected_after_ns = silent_ns
+                            out.status = "stopped"
+                            out.reason = (f"watchdog: no sample from the robot for "
+                                          f"{silent_ns / 1e6:.1f} ms (> {b.watchdog_periods} "
+                                          f"periods) after t = "
+                                          f"{side.t0 + part.point * side.h:g} s; holding the "
+                                          "last command")
                             break
                     continue
                 k = side.point_of(stamp)
@@ -145,6 +144,7 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
                 if not ok:
                     out.status, out.reason = "stopped", str(part.failure.reason())
                     break
+        side.node.close()  # at once: the robot sees the writers leave
         m = log.count
         resp = response[:m] / 1e3
         out.facts = {"response_p50_us": float(np.percentile(resp, 50)) if m else 0.0,

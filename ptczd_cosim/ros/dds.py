@@ -152,6 +152,13 @@ class DdsNode:
         return min((r.get_subscription_matched_status().current_count for r in self.readers),
                    default=0)
 
+    def peer_left(self) -> bool:
+        """The other side's readers or writers are gone. Its readers go first when it closes
+        (:meth:`close` deletes them before the writers, which linger until their last samples
+        are acknowledged, up to Cyclone DDS's ``WriterLingerDuration``), so this is seen
+        within the discovery's round trip."""
+        return self.readers_matched() == 0 or self.writers_matched() == 0
+
     def readers_matched(self) -> int:
         """The fewest readers matched by a published topic's writer."""
         return min((w.get_publication_matched_status().current_count for w in self.writers),

@@ -126,10 +126,11 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                 if not ok:
                     out.status, out.reason = "stopped", str(part.failure.reason())
                     break
-                if silent and side.node.writers_matched() == 0:
+                if silent and side.node.peer_left():
                     out.status = "stopped"
                     out.reason = (f"the controller left at t = {side.t0 + k * side.h:g} s "
-                                  "(its writers disappeared); holding the last command")
+                                  "(its readers and writers disappeared); holding the last "
+                                  "command")
                     break
                 if silent >= b.watchdog_periods:
                     out.status = "stopped"
@@ -137,6 +138,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                                   f"({silent * h_ns / 1e6:g} ms) at t = "
                                   f"{side.t0 + k * side.h:g} s; holding the last command")
                     break
+        side.node.close()  # at once: the controller sees the writers leave
         out.facts = {"rt": "not requested" if rt is None else rt.describe(),
                      "side": "robot", "domain": side.node.domain,
                      "paced": bool(realtime),
