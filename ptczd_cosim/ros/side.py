@@ -113,11 +113,14 @@ class Side:
         return int(round((stamp / 1e9 - self.t0) / self.h))
 
     def publish(self, k: int) -> None:
-        """Publish the side's outputs at its current point as the samples of point ``k``."""
+        """Publish the side's outputs at its current point as the samples of point ``k``
+        (every sample encoded first, then written back to back: the set leaves together)."""
         y = self.part.outputs()
         stamp = self.stamp(k)
-        for i, codec in enumerate(self.codecs):
-            self.node.write(i, codec.encode(stamp, y[self.out_index[i]]))
+        samples = [codec.encode(stamp, y[index])
+                   for codec, index in zip(self.codecs, self.out_index, strict=True)]
+        for i, data in enumerate(samples):
+            self.node.write(i, data)
 
     def wait_for_peer(self, until_ns: int, clock) -> bool:
         """Wait until every topic of the side is matched by the other side (or ``until_ns``
