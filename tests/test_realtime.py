@@ -132,3 +132,29 @@ def test_split_run_is_the_whole_run_with_one_period_of_delay(lissajous_models):
     gap = np.linalg.norm(r_a - r_w, axis=1)[tracking].max()
     error = np.linalg.norm(r_d - r_w, axis=1)[tracking].max()
     assert 0 < gap < 0.5 * error
+
+
+def test_cli_run_realtime_writes_timing_and_mcap(lissajous_models, tmp_path, capsys):
+    """``ptczd-cosim run --realtime --mcap``: the unpaced run's numbers, the per-period timing
+    in the result and on the MCAP file's ``/ptczd/timing`` (read by mcap-ros2-support), and the
+    summary printed; ``--rt-priority`` alone is refused."""
+    pytest.importorskip("mcap_ros2")
+    from mcap_ros2.reader import read_ros2_messages
+
+    from ptczd_cosim.cli import main
+    from ptczd_cosim.master import simulate
+    from ptczd_cosim.results import SimulationResult
+
+    ssd = lissajous_models / "cdr_lissajous.ssd"
+    dds = lissajous_models / "dds" / "cdr_lissajous.toml"
+    out, mcap = tmp_path / "r.npz", tmp_path / "r.mcap"
+    assert main(["run", str(ssd), "--stop-time", "0.05", "--realtime", "--out", str(out),
+                 "--mcap", str(mcap), "--dds", str(dds), "--no-progress"]) == 0
+    assert "50 periods of 1000 us" in capsys.readouterr().err
+    result = SimulationResult.from_npz(out)
+    free = simulate(ssd, stop_time=0.05)
+    np.testing.assert_array_equal(result["plant.r_a[1]"], free["plant.r_a[1]"])
+    timing = [m for m in read_ros2_messages(str(mcap)) if m.channel.topic == "/ptczd/timing"]
+    assert len(timing) == len(result) == 51
+    np.testing.assert_array_equal([m.ros_msg.vector.x for m in timing], result["rt.latency"])
+    assert main(["run", str(ssd), "--rt-priority", "--out", str(tmp_path / "x.npz")]) == 2

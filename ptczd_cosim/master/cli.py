@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     # until they are loaded and then told to leave them out of later collections (gc.freeze).
     gc.disable()
     try:
-        from .._io import check_output_file, failed_name
+        from .._io import check_output_file
         from ..errors import InputError
         from .simulation import simulate
     finally:
@@ -173,20 +173,9 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress and sys.stderr.isatty(),
             **options,
         )
-    target = out if result.completed else failed_name(out)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    if target.suffix == ".csv":
-        result.to_csv(target)
-    else:
-        result.to_npz(target)
-    if mcap is not None:
-        from ..ros.config import load_binding
-        from ..ros.recording import write_mcap
-        from ..ssp import open_system
+    from ..ros.recording import write_run
 
-        with open_system(args.system) as (structure, _):
-            binding = load_binding(args.dds, structure)
-        write_mcap(result, binding, mcap if result.completed else failed_name(mcap))
+    target = write_run(result, out, mcap, args.system, args.dds)
     if not result.completed:
         reason = " ".join(str(result.reason).split())
         print(f"ptczd-cosim run: stopped at t = {result.stop_time} s: {reason}; the "

@@ -2,9 +2,9 @@
 
 Both take the system and its TOML binding; each writes its side's result (``--out``; on a stop
 before the end, the project's ``.failed`` name beside it) and, with ``--mcap``, an MCAP file of
-its side's topics, and prints the timing summary. ``register``/``run`` serve the robot command,
-``register_controller``/``run_controller_cli`` the controller's (:mod:`.controller_cli`).
-"""
+its side's topics, and prints the timing summary. ``register``/``run`` serve the robot
+command, :mod:`ptczd_cosim.ros.controller_cli` the controller's (both through
+:func:`register_common` and :func:`run_side`)."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def run_side(args: argparse.Namespace, side: str) -> int:
     """Run one end; 0 when it reached the stop time, 1 when it stopped (watchdog, the other
     end left, a failed step), 130 when interrupted; bad input raises."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from .._io import check_output_file, failed_name
+    from .._io import check_output_file
     from ..master.cli import parse_params
     from ..realtime.clock import PeriodLog
     from .dds import use_loopback
@@ -68,20 +68,9 @@ def run_side(args: argparse.Namespace, side: str) -> int:
         result = run_controller(args.system, args.dds, stop_time=args.stop_time,
                                 domain=args.domain, parameters=params,
                                 rt_priority=args.rt_priority)
-    target = out if result.completed else failed_name(out)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    if target.suffix == ".csv":
-        result.to_csv(target)
-    else:
-        result.to_npz(target)
-    if mcap is not None:
-        from ..ssp import open_system
-        from .config import load_binding
-        from .recording import write_mcap
+    from .recording import write_run
 
-        with open_system(args.system) as (structure, _):
-            binding = load_binding(args.dds, structure)
-        write_mcap(result, binding, mcap if result.completed else failed_name(mcap))
+    target = write_run(result, out, mcap, args.system, args.dds)
     rt = result.metadata["realtime"]
     prog = f"ptczd-cosim {side}"
     print(f"{prog}: {PeriodLog.describe(rt)}; {rt['rt']}", file=sys.stderr)

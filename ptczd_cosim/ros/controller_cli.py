@@ -1,5 +1,5 @@
 """``ptczd-cosim controller SYSTEM --dds BINDING.toml --out c.csv``: the controller end of a
-DDS loop (:func:`~.controller.run_controller`; arguments in :mod:`.cli`)."""
+DDS loop (:func:`~.controller.run_controller`; arguments in :mod:`ptczd_cosim.ros.cli`)."""
 
 from __future__ import annotations
 

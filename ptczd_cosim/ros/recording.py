@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_write
+from .._io import atomic_write, failed_name
 from ..results import SimulationResult
 from .config import DdsBinding
 from .messages import schema_text
 
-__all__ = ["write_mcap", "TIMING_TOPIC"]
+__all__ = ["write_mcap", "write_run", "TIMING_TOPIC"]
 
 #: the topic of a paced run's per-period timing
 TIMING_TOPIC = "/ptczd/timing"
@@ -83,6 +83,27 @@ def write_mcap(result: SimulationResult, binding: DdsBinding, path: str | Path) 
 
     atomic_write(path, write)
     return left_out
+
+
+def write_run(result: SimulationResult, out: Path, mcap: Path | None, system: str | Path,
+              binding: str | Path | None) -> Path:
+    """Write a command's result to ``out`` (``.csv`` or ``.npz``) and, with ``mcap``, as an
+    MCAP file of the topics of ``binding`` (resolved against ``system``); a result that did
+    not complete goes under the ``.failed`` names. The path of the result written."""
+    target = out if result.completed else failed_name(out)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.suffix == ".csv":
+        result.to_csv(target)
+    else:
+        result.to_npz(target)
+    if mcap is not None:
+        from ..ssp import open_system
+        from .config import load_binding
+
+        with open_system(system) as (structure, _):
+            loaded = load_binding(binding, structure)
+        write_mcap(result, loaded, mcap if result.completed else failed_name(mcap))
+    return target
 
 
 def _message(spec, cols, i: int, header: dict) -> dict:
