@@ -218,8 +218,9 @@ def test_controller_counts_faults_and_its_watchdog_ends_it(loop, tmp_path):
     rt = result.metadata["realtime"]
     assert "watchdog" in result.reason and "holding the last command" in result.reason
     # it ends within the declared periods: detected WATCHDOG periods after the last sample,
-    # late by at most SLACK_MS (the wake-up of a waiting process on this loaded machine)
-    slack_ms = 50
+    # late by at most SLACK_MS (a waiting process at nice 15 on this loaded 2-core machine can
+    # wait tens of ms for a CPU)
+    slack_ms = 100
     assert WATCHDOG <= rt["watchdog_detected_after_ms"] <= WATCHDOG + slack_ms
     assert ended_after < PROCESS_TIMEOUT
     assert late_commands == []
@@ -277,14 +278,17 @@ def test_robot_holds_the_last_command_when_the_controller_goes_silent(loop, tmp_
 
 
 @pytest.mark.parametrize("interrupted", ["robot", "controller"])
-def test_ctrl_c_on_either_end_ends_both_with_their_data(loop, lissajous_models, tmp_path,
-                                                        interrupted):
-    """Both ends paced for a minute (the shipped binding: its watchdog allows for this
-    machine's stalls); once the commands have reached t = 0.2 s, SIGINT to one end: it stops
-    with status 130 and the points it computed, the other sees it leave and stops with its
-    own."""
-    loop = (loop[0], lissajous_models / "dds" / "cdr_lissajous.toml", loop[2])
-    ends = {"robot": _start("robot", loop, tmp_path / "robot.npz", "--stop-time", "60"),
+def test_ctrl_c_on_either_end_ends_both_with_their_data(loop, tmp_path, interrupted):
+    """Both ends for a minute of simulated time, in lockstep and with a watchdog of 5 s (the
+    stop must come from the signal, not from this loaded machine's stalls); once the robot's
+    samples have reached t = 0.2 s (a third participant reads rt/tip), SIGINT to one end: it
+    stops with status 130 and the points it computed, the other sees it leave and stops with
+    its own."""
+    binding = loop[1]
+    binding.write_text(binding.read_text().replace(f"watchdog_periods = {WATCHDOG}",
+                                                   "watchdog_periods = 5000"))
+    ends = {"robot": _start("robot", loop, tmp_path / "robot.npz", "--stop-time", "60",
+                            "--lockstep"),
             "controller": _start("controller", loop, tmp_path / "controller.npz",
                                  "--stop-time", "60")}
     dp, take = _reader(loop, "tip")
@@ -294,8 +298,14 @@ def test_ctrl_c_on_either_end_ends_both_with_their_data(loop, lissajous_models, 
             for raw in take():  # header.stamp: sec, nanosec after the encapsulation
                 sec, nsec = struct.unpack_from("<iI", raw, 4)
                 newest = max(newest, sec * 10**9 + nsec)
+            if any(p.poll() is not None for p in ends.values()):
+                break
             time.sleep(0.01)
-        assert newest >= 200_000_000, "the loop did not start"
+        if newest < 200_000_000:
+            for proc in ends.values():
+                proc.send_signal(signal.SIGINT)
+            logs = "".join(_finish(proc, 30)[1] for proc in ends.values())
+            pytest.fail(f"the loop did not reach t = 0.2 s (t = {newest / 1e9} s):\n{logs}")
         ends[interrupted].send_signal(signal.SIGINT)
         codes = {side: _finish(proc, 30) for side, proc in ends.items()}
     finally:

@@ -108,8 +108,13 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                     give_up = monotonic_ns() + b.watchdog_periods * h_ns
                     while (inbox.newest_complete_not_after(want) != want and not stop
                            and monotonic_ns() < give_up):
-                        side.node.wait(min(h_ns, give_up - monotonic_ns()))
+                        if not side.node.wait(min(h_ns, give_up - monotonic_ns())) and \
+                                side.node.peer_left():
+                            break
                         inbox.poll()
+                    if stop:  # the signal came while waiting: not a missing command
+                        out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
+                        break
                 stamp = inbox.newest_complete_not_after(want) if k else None
                 if stamp is not None:
                     inbox.use(u, stamp)  # the newest command not for a later period
