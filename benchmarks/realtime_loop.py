@@ -13,12 +13,14 @@ sample arrives in its period). Printed, side by side:
 * each end's timing summary and the DDS counters;
 * ``misses``: the fraction of the robot's periods that missed their deadline (the period's
   work ended after the next deadline) or had no command of their own (the command for
-  ``t_k`` not in when period ``k`` began: the robot held the previous one);
+  ``t_k`` not in when period ``k`` began: the robot held the previous one); the periods of a
+  loop that stopped early (watchdog, divergence) count as missed;
 * ``p99_latency_us``: the 99th percentile, over the controller's steps, of the time from the
   arrival of the tip sample (``rt/tip``, the first topic the robot publishes in a period) to
   the publication of the command computed from it;
 * ``e_rmse_ratio``: the tracking e_RMSE after t_c (task time from ``t_control``) of the DDS loop
-  over that of the one-period-delay co-simulation.
+  over that of the one-period-delay co-simulation (``nan`` when the loop stopped before the
+  steady state).
 
 The last three lines are ``misses=<fraction>``, ``p99_latency_us=<us>`` and
 ``e_rmse_ratio=<ratio>`` (targets of issue 28: at most 0.01, 500 and 2).
@@ -139,9 +141,14 @@ def main(argv: list[str] | None = None) -> int:
     r, c = robot.metadata["realtime"], controller.metadata["realtime"]
     complete = robot.completed and controller.completed
     periods = r["periods"]
-    misses = r["loop_misses"] / periods if periods else 1.0
-    e_loop = e_rmse(robot, controller, info)
+    planned = len(ref_robot) - 1  # a loop that stopped early missed the periods it never ran
+    misses = (r["loop_misses"] + planned - periods) / planned
     e_ref = e_rmse(ref_robot, ref_controller, info)
+    try:
+        e_loop = e_rmse(robot, controller, info)
+    except ValueError as exc:  # stopped before the steady state: no e_RMSE to compare
+        print(f"the DDS loop has no e_RMSE: {exc}")
+        e_loop = float("nan")
     print(f"robot: {periods} periods, {r['misses']} overran, {r['commands_late']} without "
           f"their command; {r['rt']}")
     print(f"controller: {c['periods']} steps, {c['periods_without_samples']} periods without "
