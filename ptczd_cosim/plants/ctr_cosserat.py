@@ -82,6 +82,8 @@ __all__ = [
     "FOLD_RCOND",
     "JUMP_TOL",
     "two_tube_critical_length",
+    "BranchScan",
+    "follow_branch",
 ]
 
 #: Largest admissible residual of a solution (inf-norm of the boundary conditions, 1/m). Newton
@@ -95,6 +97,8 @@ FOLD_RCOND = 1e-2
 #: between the first-order prediction from the last step and the converged solution that still
 #: counts as the continued branch; a snap moves the twist rates by several 1/m.
 JUMP_TOL = 0.5
+#: Most Newton solves the continuation of :meth:`CtrCosseratModel.solution` tries.
+CONTINUATION_MAX_SOLVES = 60
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,7 @@ class CtrCosseratParams:
     tubes: CtrParams = field(default=CtrParams())
     poisson_ratio: float = 0.3
     torsional_stiffnesses: tuple[float, ...] | None = None
-    steps_per_section: int = 8
+    steps_per_section: int = 16
     newton_max_iter: int = 30
     newton_tol: float = 1e-12
 
@@ -209,6 +213,9 @@ class CtrCosseratModel:
         ``(z, phi, f) -> (r_tip, J, dz_dphi, residual, rcond, det_g_z)`` at a given ``z``.
     tip : casadi.Function
         ``(phi, f, guess) -> (r_tip, J, z, residual, rcond, det_g_z)``: solve, then linearise.
+    bc_jacobian : casadi.Function
+        ``(z, phi, f) -> (g, g_z)``: the boundary conditions and their Jacobian (no inverse,
+        so also at a fold).
     """
 
     params: CtrCosseratParams
@@ -217,11 +224,18 @@ class CtrCosseratModel:
     solve: ca.Function
     linearise: ca.Function
     tip: ca.Function
+    bc_jacobian: ca.Function
 
     def solution(self, phi: Sequence[float], tip_force: Sequence[float] = (0.0, 0.0, 0.0),
                  guess: Sequence[float] | None = None) -> CtrSolution:
         """The equilibrium reached by Newton from ``guess`` (zeros: the untwisted robot), with
-        continuation in the tip force when the direct solve fails.
+        continuation when the direct solve fails.
+
+        The continuation starts from the tubes aligned with tube 1 and no load (where the
+        untwisted robot is the solution) and turns the angles ``alpha_i - alpha_1`` and the tip
+        force up together, in steps that double after a success and halve after a failure,
+        each warm-started from the last solution. Where the equilibrium is not unique, the one
+        found depends on that path.
 
         Raises
         ------
@@ -235,23 +249,25 @@ class CtrCosseratModel:
         f = _vector("tip_force", tip_force, 3, "N")
         z0 = np.zeros(n + 2) if guess is None else _vector("guess", guess, n + 2, "1/m")
 
-        def attempt(scale, z):
-            r, jac, zz, res, rcond, det = self.tip(a, scale * f, z)
+        def attempt(lam, z):
+            a_l = a.copy()
+            a_l[:n] = a[0] + lam * (a[:n] - a[0])
+            r, jac, zz, res, rcond, det = self.tip(a_l, lam * f, z)
             return [np.asarray(r, dtype=float).ravel(), np.asarray(jac, dtype=float),
                     np.asarray(zz, dtype=float).ravel(), float(res), float(rcond), float(det)]
 
         out = attempt(1.0, z0)
-        if not out[3] <= RESIDUAL_TOL and np.any(f):
-            lam, step, z = 0.0, 0.25, z0
-            for _ in range(40):
+        if not out[3] <= RESIDUAL_TOL:
+            lam, step, z = 0.0, 0.125, np.zeros(n + 2)
+            for _ in range(CONTINUATION_MAX_SOLVES):
                 trial = min(1.0, lam + step)
                 o = attempt(trial, z)
                 if o[3] <= RESIDUAL_TOL:
-                    lam, z, out, step = trial, o[2], o, min(2 * step, 0.5)
+                    lam, z, out, step = trial, o[2], o, min(2 * step, 0.25)
                     if lam >= 1.0:
                         break
                 else:
-                    step /= 2
+                    out, step = o, step / 2
         r, jac, z, res, rcond, det = out
         if not res <= RESIDUAL_TOL:
             raise ModelError(
@@ -259,6 +275,71 @@ class CtrCosseratModel:
                 f"{f.tolist()} N: residual {res:.3g} > {RESIDUAL_TOL:g} (1/m) after at "
                 f"most {self.params.newton_max_iter} Newton iterations")
         return CtrSolution(r, jac, z, res, rcond, float(np.sign(det)))
+
+
+@dataclass(frozen=True)
+class BranchScan:
+    """The equilibrium branch followed along a path of actuations (:func:`follow_branch`).
+
+    Attributes
+    ----------
+    holds : bool
+        Every point solved on the continued branch (no jump, no sign change of ``det g_z``)
+        with ``rcond >= FOLD_RCOND``: the path stays away from folds.
+    r_tip : numpy.ndarray (K, 3)
+        Tip along the path, m (NaN after a failed solve).
+    rcond : numpy.ndarray (K,)
+        Fold measure at every point.
+    det_g_z : numpy.ndarray (K,)
+        Determinant of the boundary-condition Jacobian at every point.
+    first_fold : int or None
+        Index of the first point where the branch folded (a jump, a sign change or
+        ``rcond < FOLD_RCOND``), None when it held.
+    detail : str
+        One line for the record.
+    """
+
+    holds: bool
+    r_tip: np.ndarray
+    rcond: np.ndarray
+    det_g_z: np.ndarray
+    first_fold: int | None
+    detail: str
+
+
+def follow_branch(model: CtrCosseratModel, phis, tip_force: Sequence[float] = (0.0, 0.0, 0.0),
+                  guess: Sequence[float] | None = None) -> BranchScan:
+    """Follow the equilibrium from ``phis[0]`` along the path ``phis`` (K x 2 N) as the plant
+    block does: Newton from the first-order prediction ``z + dz/dphi (phi_k - phi_{k-1})``; a
+    point counts as a fold when the converged solution is more than :data:`JUMP_TOL` from the
+    prediction, ``det g_z`` changes sign or ``rcond < FOLD_RCOND``.
+    """
+    phis = np.atleast_2d(np.asarray(phis, dtype=float))
+    f = _vector("tip_force", tip_force, 3, "N")
+    first = model.solution(phis[0], f, guess)
+    z, phi_prev, det_prev = first.z, phis[0], None
+    _, _, dz_dphi, *_ = model.linearise(z, phis[0], f)
+    dz_dphi = np.asarray(dz_dphi, dtype=float)
+    tips, rconds, dets, fold = [], [], [], None
+    for k, phi in enumerate(phis):
+        pred = z + dz_dphi @ (phi - phi_prev)
+        z_new = np.asarray(model.solve(pred, np.r_[phi, f]), dtype=float).ravel()
+        r, _, dz, res, rcond, det = model.linearise(z_new, phi, f)
+        res, rcond, det = float(res), float(rcond), float(det)
+        jumped = not res <= RESIDUAL_TOL or np.max(np.abs(z_new - pred)) > JUMP_TOL
+        flipped = det_prev is not None and np.sign(det) != np.sign(det_prev)
+        if fold is None and (jumped or flipped or rcond < FOLD_RCOND):
+            fold = k
+        tips.append(np.asarray(r, dtype=float).ravel() if res <= RESIDUAL_TOL
+                    else np.full(3, np.nan))
+        rconds.append(rcond)
+        dets.append(det)
+        if res <= RESIDUAL_TOL:
+            z, phi_prev, det_prev, dz_dphi = z_new, phi, det, np.asarray(dz, dtype=float)
+    rc = np.asarray(rconds)
+    detail = (f"{len(phis)} points: smallest rcond {np.nanmin(rc):.3g}, "
+              + ("no fold" if fold is None else f"fold at point {fold}"))
+    return BranchScan(fold is None, np.asarray(tips), rc, np.asarray(dets), fold, detail)
 
 
 def _vector(name: str, values, n: int, unit: str) -> np.ndarray:
@@ -397,7 +478,9 @@ def _build(prm: CtrCosseratParams) -> CtrCosseratModel:
     tip = ca.Function("ctr_cosserat_tip", [phi, f, guess],
                       [lin[0], lin[1], z_sol, lin[3], lin[4], lin[5]],
                       ["phi", "f", "guess"], ["r_tip", "J", "z", "residual", "rcond", "det_g_z"])
-    return CtrCosseratModel(prm, step, shoot, solve, linearise, tip)
+    bc_jacobian = ca.Function("ctr_cosserat_bc_jacobian", [z, phi, f], [vals[:nz], g_z],
+                              ["z", "phi", "f"], ["g", "g_z"])
+    return CtrCosseratModel(prm, step, shoot, solve, linearise, tip, bc_jacobian)
 
 
 def tip_position(phi: Sequence[float], tip_force: Sequence[float] = (0.0, 0.0, 0.0),
