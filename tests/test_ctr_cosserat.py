@@ -16,10 +16,9 @@ from ptczd_cosim.plants.ctr import CtrParams, build_ctr
 from ptczd_cosim.plants.ctr_cosserat import (
     CtrCosseratParams,
     build_ctr_cosserat_model,
-    follow_branch,
     tip_position,
-    two_tube_critical_length,
 )
+from ptczd_cosim.plants.ctr_stability import follow_branch, two_tube_critical_length
 
 warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
 
@@ -191,5 +190,17 @@ def test_bad_input():
         tip_position((0.0, 1.0))
     with pytest.raises(ModelError, match="beta_1 <= beta_2"):
         tip_position((0, 0, 0, -0.1, -0.2, -0.05))
-    with pytest.raises(ValueError, match="poisson_ratio"):
-        CtrCosseratParams(poisson_ratio=0.7)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"poisson_ratio": 0.7}, r"poisson_ratio = 0.7; expected a value in \(-1, 0.5\]"),
+    ({"poisson_ratio": -1.0}, r"poisson_ratio = -1.0; expected a value in \(-1, 0.5\]"),
+    ({"poisson_ratio": float("nan")}, "poisson_ratio"),
+    ({"torsional_stiffnesses": (1e-3, 0.0, 1e-2)}, r"torsional_stiffnesses\[1\]"),
+    ({"torsional_stiffnesses": (1e-3, 1e-2, -1.0)}, r"torsional_stiffnesses\[2\]"),
+    ({"torsional_stiffnesses": (1e-3, 1e-2)}, "expected 3"),
+    ({"steps_per_section": 0}, "steps_per_section"),
+])
+def test_bad_torsion_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        CtrCosseratParams(**kwargs)

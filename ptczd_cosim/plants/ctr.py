@@ -69,6 +69,7 @@ __all__ = [
     "TUBE_TRANSLATION",
     "build_ctr",
     "ctr_kinematics",
+    "ctr_actuators",
     "ctr_constraints",
     "ctr_constraint_messages",
     "sort_network",
@@ -241,6 +242,27 @@ def ctr_constraints(params: CtrParams, phi):
     return ca.vertcat(*g)
 
 
+def ctr_actuators(params: CtrParams) -> tuple[list[str], list[str], list]:
+    """Names, descriptions and channels of the rotation and translation stages (the order of
+    ``phi``), shared by every CTR model of this tube set."""
+    n = params.n_tubes
+    names, descriptions, actuators = [], [], []
+    for i in range(n):
+        nm, desc = f"alpha_{i + 1}", f"base rotation of tube {i + 1} (inner to outer), rad"
+        names.append(nm)
+        descriptions.append(desc)
+        actuators.append(make_actuator(nm, desc, params.rotation, -ALPHA_RANGE, ALPHA_RANGE,
+                                       params.motor, params.loop_spec))
+    for i in range(n):
+        nm = f"beta_{i + 1}"
+        desc = f"base translation of tube {i + 1} (inner to outer), m, <= 0"
+        names.append(nm)
+        descriptions.append(desc)
+        actuators.append(make_actuator(nm, desc, params.translation, -params.lengths[i], 0.0,
+                                       params.motor, params.loop_spec))
+    return names, descriptions, actuators
+
+
 def build_ctr(params: CtrParams | None = None) -> PlantModel:
     """The CTR plant: kinematics, exact Jacobian, backbone and the ``ctr_plant`` block.
 
@@ -267,20 +289,7 @@ def build_ctr(params: CtrParams | None = None) -> PlantModel:
                              ["phi"], ["g"])
     messages = ctr_constraint_messages(n)
 
-    names, descriptions, actuators = [], [], []
-    for i in range(n):
-        nm, desc = f"alpha_{i + 1}", f"base rotation of tube {i + 1} (inner to outer), rad"
-        names.append(nm)
-        descriptions.append(desc)
-        actuators.append(make_actuator(nm, desc, params.rotation, -ALPHA_RANGE, ALPHA_RANGE,
-                                       params.motor, params.loop_spec))
-    for i in range(n):
-        nm = f"beta_{i + 1}"
-        desc = f"base translation of tube {i + 1} (inner to outer), m, <= 0"
-        names.append(nm)
-        descriptions.append(desc)
-        actuators.append(make_actuator(nm, desc, params.translation, -params.lengths[i], 0.0,
-                                       params.motor, params.loop_spec))
+    names, descriptions, actuators = ctr_actuators(params)
     home = params.default_home()
     model_meta = {
         "robot": "ctr", "params": repr(params),

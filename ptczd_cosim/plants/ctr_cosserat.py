@@ -81,9 +81,10 @@ __all__ = [
     "RESIDUAL_TOL",
     "FOLD_RCOND",
     "JUMP_TOL",
-    "two_tube_critical_length",
-    "BranchScan",
-    "follow_branch",
+    "build_ctr_cosserat",
+    "STATUS_MESSAGES",
+    "CONTINUATION_MAX_SOLVES",
+    "PLANT_SUBSTEPS",
 ]
 
 #: Largest admissible residual of a solution (inf-norm of the boundary conditions, 1/m). Newton
@@ -97,6 +98,9 @@ FOLD_RCOND = 1e-2
 #: between the first-order prediction from the last step and the converged solution that still
 #: counts as the continued branch; a snap moves the twist rates by several 1/m.
 JUMP_TOL = 0.5
+#: RK4 steps of the motor loops per communication step of the default plant: at the compliant
+#: scenarios' 10 ms step, 0.1 ms, the internal step of the rigid plant (10 steps at 1 ms)
+PLANT_SUBSTEPS = 100
 #: Most Newton solves the continuation of :meth:`CtrCosseratModel.solution` tries.
 CONTINUATION_MAX_SOLVES = 60
 
@@ -108,7 +112,9 @@ class CtrCosseratParams:
     Parameters
     ----------
     tubes : CtrParams
-        Tube geometry, material, home position and actuators: those of the rigid model.
+        Tube geometry, material, home position and actuators: those of the rigid model, with
+        :data:`PLANT_SUBSTEPS` motor RK4 steps per communication step (for the 10 ms step of
+        the compliant scenarios).
     poisson_ratio : float
         nu, in (-1, 0.5]: ``G_i J_i = E_i I_i / (1 + nu)`` (thin-walled or solid round tube).
     torsional_stiffnesses : tuple of float or None
@@ -121,7 +127,7 @@ class CtrCosseratParams:
         Residual (inf-norm, 1/m) at which Newton stops.
     """
 
-    tubes: CtrParams = field(default=CtrParams())
+    tubes: CtrParams = field(default=CtrParams(n_substeps=PLANT_SUBSTEPS))
     poisson_ratio: float = 0.3
     torsional_stiffnesses: tuple[float, ...] | None = None
     steps_per_section: int = 16
@@ -210,7 +216,8 @@ class CtrCosseratModel:
     solve : casadi.Function
         ``(guess, [phi; f]) -> z``: Newton (``fast_newton``) on ``g``.
     linearise : casadi.Function
-        ``(z, phi, f) -> (r_tip, J, dz_dphi, residual, rcond, det_g_z)`` at a given ``z``.
+        ``(z, phi, f) -> (r_tip, J, dz_dphi, residual, rcond, det_g_z, dz_df)`` at a given
+        ``z``.
     tip : casadi.Function
         ``(phi, f, guess) -> (r_tip, J, z, residual, rcond, det_g_z)``: solve, then linearise.
     bc_jacobian : casadi.Function
@@ -275,71 +282,6 @@ class CtrCosseratModel:
                 f"{f.tolist()} N: residual {res:.3g} > {RESIDUAL_TOL:g} (1/m) after at "
                 f"most {self.params.newton_max_iter} Newton iterations")
         return CtrSolution(r, jac, z, res, rcond, float(np.sign(det)))
-
-
-@dataclass(frozen=True)
-class BranchScan:
-    """The equilibrium branch followed along a path of actuations (:func:`follow_branch`).
-
-    Attributes
-    ----------
-    holds : bool
-        Every point solved on the continued branch (no jump, no sign change of ``det g_z``)
-        with ``rcond >= FOLD_RCOND``: the path stays away from folds.
-    r_tip : numpy.ndarray (K, 3)
-        Tip along the path, m (NaN after a failed solve).
-    rcond : numpy.ndarray (K,)
-        Fold measure at every point.
-    det_g_z : numpy.ndarray (K,)
-        Determinant of the boundary-condition Jacobian at every point.
-    first_fold : int or None
-        Index of the first point where the branch folded (a jump, a sign change or
-        ``rcond < FOLD_RCOND``), None when it held.
-    detail : str
-        One line for the record.
-    """
-
-    holds: bool
-    r_tip: np.ndarray
-    rcond: np.ndarray
-    det_g_z: np.ndarray
-    first_fold: int | None
-    detail: str
-
-
-def follow_branch(model: CtrCosseratModel, phis, tip_force: Sequence[float] = (0.0, 0.0, 0.0),
-                  guess: Sequence[float] | None = None) -> BranchScan:
-    """Follow the equilibrium from ``phis[0]`` along the path ``phis`` (K x 2 N) as the plant
-    block does: Newton from the first-order prediction ``z + dz/dphi (phi_k - phi_{k-1})``; a
-    point counts as a fold when the converged solution is more than :data:`JUMP_TOL` from the
-    prediction, ``det g_z`` changes sign or ``rcond < FOLD_RCOND``.
-    """
-    phis = np.atleast_2d(np.asarray(phis, dtype=float))
-    f = _vector("tip_force", tip_force, 3, "N")
-    first = model.solution(phis[0], f, guess)
-    z, phi_prev, det_prev = first.z, phis[0], None
-    _, _, dz_dphi, *_ = model.linearise(z, phis[0], f)
-    dz_dphi = np.asarray(dz_dphi, dtype=float)
-    tips, rconds, dets, fold = [], [], [], None
-    for k, phi in enumerate(phis):
-        pred = z + dz_dphi @ (phi - phi_prev)
-        z_new = np.asarray(model.solve(pred, np.r_[phi, f]), dtype=float).ravel()
-        r, _, dz, res, rcond, det = model.linearise(z_new, phi, f)
-        res, rcond, det = float(res), float(rcond), float(det)
-        jumped = not res <= RESIDUAL_TOL or np.max(np.abs(z_new - pred)) > JUMP_TOL
-        flipped = det_prev is not None and np.sign(det) != np.sign(det_prev)
-        if fold is None and (jumped or flipped or rcond < FOLD_RCOND):
-            fold = k
-        tips.append(np.asarray(r, dtype=float).ravel() if res <= RESIDUAL_TOL
-                    else np.full(3, np.nan))
-        rconds.append(rcond)
-        dets.append(det)
-        if res <= RESIDUAL_TOL:
-            z, phi_prev, det_prev, dz_dphi = z_new, phi, det, np.asarray(dz, dtype=float)
-    rc = np.asarray(rconds)
-    detail = (f"{len(phis)} points: smallest rcond {np.nanmin(rc):.3g}, "
-              + ("no fold" if fold is None else f"fold at point {fold}"))
-    return BranchScan(fold is None, np.asarray(tips), rc, np.asarray(dets), fold, detail)
 
 
 def _vector(name: str, values, n: int, unit: str) -> np.ndarray:
@@ -456,12 +398,14 @@ def _build(prm: CtrCosseratParams) -> CtrCosseratModel:
     g_s, r_s, _ = shoot(z, phi, f)
     gr = ca.vertcat(g_s, r_s)
     jac_fun = ca.Function("ctr_cosserat_jac", [z, phi, f],
-                          [gr, ca.jacobian(gr, z), ca.jacobian(gr, phi)])
-    vals, jz, jp = jac_fun(z, phi, f)
+                          [gr, ca.jacobian(gr, z), ca.jacobian(gr, ca.vertcat(phi, f))])
+    vals, jz, jpf = jac_fun(z, phi, f)
+    jp = jpf[:, :2 * n]
     nz = n + 2
     g_z, r_z, g_p, r_p = jz[:nz, :], jz[nz:, :], jp[:nz, :], jp[nz:, :]
     g_z_inv = ca.solve(g_z, ca.DM.eye(nz))
     dz_dphi = -ca.mtimes(g_z_inv, g_p)
+    dz_df = -ca.mtimes(g_z_inv, jpf[:nz, 2 * n:])
     jac = r_p + ca.mtimes(r_z, dz_dphi)
     res = ca.norm_inf(vals[:nz])
     # NaN propagates through the sum of squares (norm_inf drops it in some CasADi versions)
@@ -469,9 +413,9 @@ def _build(prm: CtrCosseratParams) -> CtrCosseratModel:
     rcond = 1.0 / (ca.norm_fro(g_z) * ca.norm_fro(g_z_inv))
     det = ca.det(g_z)
     linearise = ca.Function("ctr_cosserat_linearise", [z, phi, f],
-                            [vals[nz:], jac, dz_dphi, res, rcond, det],
+                            [vals[nz:], jac, dz_dphi, res, rcond, det, dz_df],
                             ["z", "phi", "f"],
-                            ["r_tip", "J", "dz_dphi", "residual", "rcond", "det_g_z"])
+                            ["r_tip", "J", "dz_dphi", "residual", "rcond", "det_g_z", "dz_df"])
     guess = ca.MX.sym("guess", nz)
     z_sol = solve(guess, ca.vertcat(phi, f))
     lin = linearise(z_sol, phi, f)
@@ -528,37 +472,202 @@ def _check_actuation(prm: CtrCosseratParams, phi) -> np.ndarray:
     return a
 
 
-def two_tube_critical_length(k1: float, k2: float, kappa1: float, kappa2: float, gj1: float,
-                             gj2: float, transmission1: float = 0.0,
-                             transmission2: float = 0.0) -> float:
-    """Overlap length (m) at which two fully overlapping constant-curvature tubes bifurcate.
 
-    Two tubes precurved over the same length ``L`` from the constraint plane to their common
-    end, with straight transmissions of ``l_1``, ``l_2`` (m) behind the plane. Their relative
-    twist obeys ``theta'' = c sin(theta)`` with
-    ``c = k_1 k_2 kappa_1 kappa_2 / (k_1 + k_2) (1 / G_1 J_1 + 1 / G_2 J_2)``,
-    ``theta'(L) = 0`` and ``theta(0) - l_e theta'(0) = alpha_2 - alpha_1`` with
-    ``l_e = (l_1 G_2 J_2 + l_2 G_1 J_1) / (G_1 J_1 + G_2 J_2)``. The equilibrium at
-    ``alpha_2 - alpha_1 = pi`` loses stability (the branch folds) at the first root of
 
-    .. math:: \\lambda \\tan\\lambda = L / l_e, \\qquad \\lambda = L \\sqrt{c},
+# ---------------------------------------------------------------------- the plant block
+#: Status messages of the ``ctr_cosserat_plant`` block (the FMU answers Error with them).
+STATUS_MESSAGES = (
+    "compliant CTR: the shooting did not converge (residual above 1e-9 1/m): the equilibrium "
+    "followed may have vanished at a fold (the robot snaps); the last solution is kept",
+    "compliant CTR snapped: the equilibrium jumped to another branch (Newton left the "
+    "first-order prediction of the continued branch by more than jump_tol, or det(dg/dz) "
+    "changed sign: a fold was passed)",
+    "compliant CTR near a fold: rcond of the boundary-condition Jacobian below fold_rcond; "
+    "the robot is about to snap",
+)
 
-    that is ``tan(lambda) = 1 / (l_e sqrt(c))``, ``lambda = pi / 2`` without transmission (Dupont et al. 2010, sec. IV; the same form
-    with transmission in Gilbert, Hendrick and Webster, "Elastic stability of concentric tube
-    robots: a stability measure and design test", IEEE T-RO 32(1), 2016). Lengths are in m,
-    stiffnesses in N m^2, curvatures in 1/m. With transmission the transmissions are taken
-    fixed while ``L`` varies (pass the ones of the configuration and solve again if they
-    depend on ``L``).
+
+def _status_of(res, jumped, flipped, rcond, fold_rcond):
+    """0, or 1..3 of :data:`STATUS_MESSAGES` (NaN residual gives 1)."""
+    return ca.if_else(res <= RESIDUAL_TOL,
+                      ca.if_else(ca.logic_or(jumped, flipped), 2,
+                                 ca.if_else(rcond < fold_rcond, 3, 0)), 1)
+
+
+def build_ctr_cosserat(params: CtrCosseratParams | None = None):
+    """The compliant CTR plant: unloaded kinematics, IFT Jacobian, backbone and the
+    ``ctr_cosserat_plant`` block.
+
+    Parameters
+    ----------
+    params : CtrCosseratParams or None
+        Tube set, torsion and solver settings (None: the default set); the actuators (motor,
+        stages, PID loops, ranges, RK4 sub-steps) are those of the rigid model of the same
+        :attr:`CtrCosseratParams.tubes` (:func:`~ptczd_cosim.plants.ctr.ctr_actuators`).
+
+    Returns
+    -------
+    PlantModel
+        ``kinematics``, ``jacobian`` and ``backbone`` take ``phi`` with no load (solved from
+        the untwisted robot by an 8-step continuation in the tubes' relative angles; NaN when
+        that fails); ``block`` as below.
+
+    Notes
+    -----
+    The block (:func:`~ptczd_cosim.plants.plant_block.assemble_plant_block` with
+    :class:`~ptczd_cosim.plants.plant_block.SolvedKinematics`) has the rigid CTR plant's ports
+    (``phi_cmd`` in; ``r_a``, ``r_a_dot``, ``r_a_ddot``, ``phi``, ``J``, ``phi_dot``,
+    ``phi_ddot`` out), plus the input ``f_tip[1..3]`` (N, base frame) and the outputs
+    ``rcond`` (fold measure) and ``residual``; parameters ``fold_rcond`` and ``jump_tol``.
+    Each update advances the motors by RK4 (as the rigid plant does), then solves the rod at
+    the new positions under the tip force held over the step: Newton from the first-order
+    prediction ``z + dz/dphi dphi + dz/df df`` of the continued branch, and the
+    implicit-function linearisation there (``J``, the sensitivities, ``rcond``,
+    ``det g_z``). ``r_a_dot = J phi_dot``; ``r_a_ddot = J phi_ddot`` *without* the
+    second-derivative term (the compliant scenarios' sensors differentiate the measured tip,
+    so no loop reads it). ``status`` reports a failed solve, a jump to another branch (a snap)
+    or a fold ahead (:data:`STATUS_MESSAGES`): the FMU answers Error, so a snap is never passed
+    off as a smooth step. Co-Simulation only (no Model Exchange form).
     """
-    for name, v in (("k1", k1), ("k2", k2), ("gj1", gj1), ("gj2", gj2)):
-        check_positive(name, v, "N m^2")
-    c = k1 * k2 * kappa1 * kappa2 / (k1 + k2) * (1.0 / gj1 + 1.0 / gj2)
-    if not c > 0:
-        raise ValueError(f"kappa1 * kappa2 = {kappa1 * kappa2}; expected > 0 (tubes that bend "
-                         "against each other at alpha_2 - alpha_1 = pi)")
-    le = (transmission1 * gj2 + transmission2 * gj1) / (gj1 + gj2)
-    if le < 0:
-        raise ValueError(f"transmission lengths {transmission1}, {transmission2} m; expected >= 0")
-    # lambda tan(lambda) = L / l_e with L = lambda / sqrt(c) is tan(lambda) = 1 / (l_e sqrt(c))
-    root_c = math.sqrt(c)
-    return math.atan2(1.0, le * root_c) / root_c
+    from .ctr import ctr_actuators, ctr_constraint_messages, ctr_constraints  # noqa: F401
+    from .model import plant_model
+    from .plant_block import (
+        SolvedKinematics,
+        assemble_plant_block,
+        plant_output_variables,
+        plant_output_vector,
+    )
+    from ..blocks.base import Variable, vector_variables
+    from .actuators import actuator_acceleration
+
+    prm = CtrCosseratParams() if params is None else params
+    model = build_ctr_cosserat_model(prm)
+    n = prm.n_tubes
+    na, nz = 2 * n, n + 2
+    names, descriptions, acts = ctr_actuators(prm.tubes)
+    home = prm.tubes.default_home()
+
+    def continued(phi_sym, f_sym, z_start, steps=8):
+        """Newton along the relative angles turned up from tube 1's in ``steps`` steps."""
+        z_k = z_start
+        for k in range(1, steps + 1):
+            lam = k / steps
+            phi_k = ca.vertcat(phi_sym[0] + lam * (phi_sym[:n] - phi_sym[0]), phi_sym[n:])
+            z_k = model.solve(z_k, ca.vertcat(phi_k, lam * f_sym))
+        return z_k
+
+    q = ca.MX.sym("phi", na)
+    zero_f = ca.DM.zeros(3)
+    z_q = continued(q, zero_f, ca.DM.zeros(nz))
+    r_q, jac_q, _, res_q, *_ = model.linearise(z_q, q, zero_f)
+    ok = res_q <= RESIDUAL_TOL
+    kin = ca.Function("ctr_cosserat_kinematics", [q], [ca.if_else(ok, r_q, np.nan)],
+                      ["phi"], ["r_a"])
+    jacf = ca.Function("ctr_cosserat_jacobian", [q], [ca.if_else(ok, jac_q, np.nan)],
+                       ["phi"], ["J"])
+    backbone = ca.Function("ctr_cosserat_backbone", [q],
+                           [ca.if_else(ok, model.shoot(z_q, q, zero_f)[2], np.nan)],
+                           ["phi"], ["points"])
+
+    nxa = 5 * na
+    ny = 9 + 6 * na + 2  # r_a, r_a_dot, r_a_ddot, phi, J, phi_dot, phi_ddot, rcond, res
+    # state after the actuators: z, dz/dphi (column-major), dz/df, det g_z, f of the last
+    # solve, status code, outputs
+    o_z = nxa
+    o_s = o_z + nz
+    o_sf = o_s + nz * na
+    o_d = o_sf + nz * 3
+    o_f = o_d + 1
+    o_c = o_f + 3
+    o_y = o_c + 1
+
+    def outputs_of(xa, r_a, jac, rcond, res):
+        phi_dot = xa[na:2 * na]
+        phi_ddot = actuator_acceleration(acts, xa)
+        return plant_output_vector(r_a, ca.mtimes(jac, phi_dot), ca.mtimes(jac, phi_ddot),
+                                   xa[:na], jac, phi_dot, phi_ddot, rcond, res)
+
+    xs, fs, gs = ca.MX.sym("xa", nxa), ca.MX.sym("f", 3), ca.MX.sym("guess", nz)
+    ys = ca.MX.sym("y_prev", ny)
+    z_new = model.solve(gs, ca.vertcat(xs[:na], fs))
+    r_n, jac_n, dz_n, res_n, rcond_n, det_n, dzf_n = model.linearise(z_new, xs[:na], fs)
+    y_n = outputs_of(xs, r_n, jac_n, rcond_n, res_n)
+    ok_n = res_n <= RESIDUAL_TOL
+    # a failed solve keeps the last outputs (residual stored finite, for the status message)
+    stored_res = ca.if_else(res_n <= 1e300, res_n, 1e300)
+    y_kept = ca.vertcat(ca.if_else(ok_n, y_n[:-1], ys[:-1]), stored_res)
+    solve_step = ca.Function(
+        "ctr_cosserat_solve_step", [xs, fs, gs, ys],
+        [y_kept, z_new, ca.reshape(dz_n, nz * na, 1), ca.reshape(dzf_n, nz * 3, 1), det_n,
+         ok_n, rcond_n, res_n],
+        ["xa", "f", "guess", "y_prev"],
+        ["y", "z", "dz_dphi", "dz_df", "det_g_z", "ok", "rcond", "residual"])
+
+    def init(xa0, p):
+        z0 = continued(xa0[:na], zero_f, ca.DM.zeros(nz))
+        y0, z0, s0, sf0, d0, ok0, rc0, res0 = solve_step(xa0, zero_f, z0, ca.DM.zeros(ny))
+        code = _status_of(res0, 0, 0, rc0, p[na])
+        return z0, s0, sf0, d0, zero_f, code, y0
+
+    def update(x, u, p, xa_next):
+        f_tip = u[na:na + 3]
+        fold_rcond, jump_tol = p[na], p[na + 1]
+        z, sens, sens_f = x[o_z:o_s], x[o_s:o_sf], x[o_sf:o_d]
+        det_prev, f_prev, y_prev = x[o_d], x[o_f:o_c], x[o_y:]
+        phi_prev = y_prev[9:9 + na]
+        pred = (z + ca.mtimes(ca.reshape(sens, nz, na), xa_next[:na] - phi_prev)
+                + ca.mtimes(ca.reshape(sens_f, nz, 3), f_tip - f_prev))
+        y, z_n, s_n, sf_n, d_n, ok, rc, res = solve_step(xa_next, f_tip, pred, y_prev)
+        jumped = ca.norm_inf(z_n - pred) > jump_tol
+        flipped = ca.sign(d_n) != ca.sign(det_prev)
+        code = _status_of(res, jumped, flipped, rc, fold_rcond)
+        keep = [ca.if_else(ok, a, b) for a, b in ((z_n, z), (s_n, sens), (sf_n, sens_f),
+                                                  (d_n, det_prev), (f_tip, f_prev))]
+        return (*keep, code, y)
+
+    inputs = vector_variables("f_tip", 3, "N", "external force on the tip, base frame")
+    parameters = (
+        Variable("fold_rcond", "1", "rcond of the boundary-condition Jacobian below which "
+                 "the status reports a fold ahead", FOLD_RCOND, 0.0, 1.0),
+        Variable("jump_tol", "1/m", "largest distance (inf-norm of the unknowns) of Newton's "
+                 "solution from the continued branch's prediction not counted as a snap",
+                 JUMP_TOL, 0.0, None),
+    )
+    outputs = (
+        Variable("rcond", "1", "fold measure: reciprocal Frobenius condition number of the "
+                 "boundary-condition Jacobian (0 at a fold)", 0.0),
+        Variable("residual", "1/m", "residual of the shooting (inf-norm)", 0.0),
+    )
+    zname = ([f"tau0[{i + 1}]" for i in range(n)] + ["m0[1]", "m0[2]"])
+    sname = [f"dz_dphi[{i + 1},{j + 1}]" for j in range(na) for i in range(nz)]
+    fname = [f"dz_df[{i + 1},{j + 1}]" for j in range(3) for i in range(nz)]
+    yname = [f"y.{v.name}" for v in (*plant_output_variables(acts, home), *outputs)]
+    if len(yname) != ny:
+        raise ModelError(f"ctr_cosserat_plant: {len(yname)} outputs; the state holds {ny}")
+    solved = SolvedKinematics(
+        inputs=inputs, parameters=parameters, outputs=outputs,
+        state_names=(*zname, *sname, *fname, "det_g_z", "f_lin[1]", "f_lin[2]", "f_lin[3]",
+                     "status_code", *yname),
+        init=init, update=update, output=lambda x: x[o_y:],
+        status=lambda x: x[o_c], status_messages=STATUS_MESSAGES,
+        metadata={
+            "feedthrough": "none: the outputs are solved in the update and kept in the state",
+            "rates": "r_a_dot = J phi_dot; r_a_ddot = J phi_ddot without the second-derivative "
+                     "term (the compliant scenarios differentiate the measured tip)",
+        },
+    )
+    block = assemble_plant_block(
+        "ctr_cosserat_plant",
+        f"{n}-tube concentric tube robot, bending-torsion Cosserat model (Rucker, Jones and "
+        "Webster 2010) under a tip force, snapping reported, with DC-motor PID rotation and "
+        "translation stages",
+        kin, acts, home, prm.tubes.n_substeps,
+        metadata={"robot": "ctr_cosserat", "params": repr(prm),
+                  "source": "Rucker, Jones and Webster 2010, IEEE T-RO 26(5); Dupont et al. "
+                            "2010, IEEE T-RO 26(2) (model); Grassmann et al. 2018 (tubes)"},
+        solved=solved,
+    )
+    return plant_model("ctr_cosserat", kin, jacf, backbone, block, names, descriptions, acts,
+                       home, prm, ca.Function("ctr_cosserat_constraints", [q],
+                                              [ctr_constraints(prm.tubes, q)]),
+                       ctr_constraint_messages(n))
