@@ -65,6 +65,9 @@ __all__ = [
     "PackResult",
     "check_path",
     "PathCheck",
+    "check_stable_path",
+    "COMPLIANT_SCENARIOS",
+    "CTR_COSSERAT_PHI0",
     "noise_parameters",
     "ENCODERS",
     "main",
@@ -454,6 +457,143 @@ def _cdr_push() -> Scenario:
         extra_wiring=(("disturbance", "f", "plant", "f_push"),), duration=40.0)
 
 
+# ------------------------------------------------------------- the compliant CTR (issue 27)
+# The torsionally compliant CTR (``ctr_cosserat_plant``, :mod:`ptczd_cosim.plants.ctr_cosserat`)
+# runs the rigid CTR's model-free controller unchanged (eq. 15 / eq. 20, the probe of J_A(0),
+# the same actuator units) on a 10 ms step with control at 100 Hz: one solve of the rod costs
+# about a millisecond of generated C. Its start lies inside the stable region of the stability
+# map (docs/guide/ctr_torsion.rst); the rigid CTR's start (precurved overlap of tubes 1 and 2:
+# 40 mm) does not: there the compliant robot has several equilibria. Paths are checked by
+# check_stable_path: check_path on the compliant model, with the equilibrium branch followed.
+#: start of the compliant CTR tasks: alpha (rad), beta (m); the rigid CTR's rotations with the
+#: tubes translated so that the precurved parts of tubes 1 and 2 overlap by 14 mm (the branch
+#: holds over a full turn of tube 1, smallest rcond 0.048 against a fold threshold of 0.01)
+CTR_COSSERAT_PHI0 = (0.0, -2.0, 2.3, -0.18, -0.17, -0.06)
+#: communication step of the compliant tasks, s; the controller steps every step (100 Hz)
+COMPLIANT_STEP = 0.01
+#: low-pass differentiators of tip and encoder rates, rad/s (triple pole): the plant's
+#: ``r_a_ddot`` leaves out the second-derivative term, so the loop reads the measured tip's.
+#: Measured on the circle (band 1e-3 e(0) = 20 um): exact plant rates diverge (e_max 30 mm);
+#: 15 rad/s never settles (e_max 65 um after t_c), 50 rad/s settles at 0.68 s (e_max 15 um),
+#: 80 rad/s at 0.70 s (e_max 7.9 um); the point tasks settle at 3.5 s with any of them
+COMPLIANT_OMEGA_F = 80.0
+#: tip force of the load case, N (base frame): 2 g hung from the tip with gravity along -x
+TIP_LOAD = (-0.0196, 0.0, 0.0)
+#: the compliant scenarios (``models/<name>.ssd``)
+COMPLIANT_SCENARIOS = ("ctr_cosserat_circle", "ctr_cosserat_point", "ctr_cosserat_load")
+
+
+def _compliant_start_tip(tip_force=None) -> np.ndarray:
+    """The compliant CTR's tip at :data:`CTR_COSSERAT_PHI0` under ``tip_force`` (N), m."""
+    if tip_force is None:
+        return np.asarray(registry.build_robot("ctr_cosserat").tip(CTR_COSSERAT_PHI0), float)
+    from .plants.ctr_cosserat import build_ctr_cosserat_model
+
+    return build_ctr_cosserat_model().solution(CTR_COSSERAT_PHI0, tip_force).r_tip
+
+
+def _compliant_task(name, description, t_conv, reference, duration, tip_force=None):
+    extra = {"sensor.differentiator": 1.0, "sensor.omega_f": COMPLIANT_OMEGA_F}
+    for enc in ENCODERS:
+        extra.update({f"{enc}.differentiator": 1.0, f"{enc}.omega_f": COMPLIANT_OMEGA_F})
+    extra.update(_vector("plant", "f_tip", tip_force or (0.0, 0.0, 0.0)))
+    return _base(name, description, "ctr_cosserat", "ours", t_conv, CTR_COSSERAT_PHI0,
+                 CTR_PROBE, reference, duration, extra_parameters=extra,
+                 actuator_scale=CTR_SCALE, step=COMPLIANT_STEP)
+
+
+def ctr_cosserat_circle():
+    """The rigid CTR's circle task (10 s, t_c = 1 s) on the compliant robot, radius 10 mm
+    (with 15 mm the IK of the path passes the Jacobian's smallest singular value 0.04)."""
+    r0 = _compliant_start_tip()
+    return _compliant_task(
+        "ctr_cosserat_circle",
+        "Three-tube CTR, bending-torsion Cosserat model (Rucker, Jones and Webster 2010; the "
+        "tubes twist, snapping reported), motor PID rotations and translations, tracks a 10 mm "
+        "circle for 10 s after J_A(0) probing; control at 100 Hz, t_c = 1 s; the model-free "
+        "controller of the rigid CTR's ctr_circle, unchanged.",
+        1.0, _circle(r0 + [0.01, 0.0, 0.0], 0.01), 10.0)
+
+
+def _compliant_point(name, description, tip_force):
+    goal = _compliant_start_tip(tip_force) + np.asarray(POINT_OFFSET)
+    reference = {"path": 0.0, **{f"center[{i + 1}]": float(c) for i, c in enumerate(goal)}}
+    return _compliant_task(name, description, POINT_T_CONV, reference, 10.0, tip_force)
+
+
+def ctr_cosserat_point():
+    """The rigid CTR's point task (21 mm, t_c = 5 s, 10 s) on the compliant robot."""
+    return _compliant_point(
+        "ctr_cosserat_point",
+        "Three-tube CTR, bending-torsion Cosserat model, moves its tip to a point 21 mm away "
+        "and holds it, t_c = 5 s, 10 s; control at 100 Hz; estimator on throughout.", None)
+
+
+def ctr_cosserat_load():
+    """:func:`ctr_cosserat_point` with :data:`TIP_LOAD` on the tip throughout (probing too);
+    the target is 21 mm from the loaded start tip."""
+    return _compliant_point(
+        "ctr_cosserat_load",
+        "Three-tube CTR, bending-torsion Cosserat model, carries 2 g hung from its tip "
+        f"({TIP_LOAD[0]:g} N along x, probing too) while it moves its tip to a point 21 mm "
+        "away and holds it, t_c = 5 s, 10 s; control at 100 Hz; estimator on throughout.",
+        TIP_LOAD)
+
+
+def _tip_force_of(sc) -> np.ndarray:
+    """The constant tip force of a compliant scenario, N (zeros when none is set)."""
+    return np.array([float(sc.parameters.get(f"plant.f_tip[{i + 1}]", 0.0)) for i in range(3)])
+
+
+def check_stable_path(sc, samples: int = 100, min_sigma: float = 0.1):
+    """:func:`~ptczd_cosim.scenarios.check_path` on the compliant CTR under the scenario's tip
+    force, with the equilibrium branch followed along the solutions.
+
+    The inverse kinematics is solved at ``samples`` points of the path (and at the start) by
+    the same full minimum-norm Newton steps as ``check_path``, each rod solve warm-started
+    from the last; the branch is then followed along the actuations found
+    (:func:`~ptczd_cosim.plants.ctr_stability.follow_branch`). It holds when every point is
+    solved to 1e-9 m inside the limits and constraints, with the Jacobian's smallest singular
+    value at least ``min_sigma`` (plant units, as ``check_path``) and the branch
+    free of folds and jumps.
+    """
+    from .plants.ctr_cosserat import build_ctr_cosserat_model
+    from .plants.ctr_stability import follow_branch
+
+    plant = registry.build_robot(sc.robot)
+    model = build_ctr_cosserat_model(plant.params)
+    force = _tip_force_of(sc)
+    targets, phi = _path_targets(sc, samples)
+    lo, hi = np.array(plant.actuator_lower), np.array(plant.actuator_upper)
+    sol = model.solution(phi, force)
+    worst, smin, margin, phis = 0.0, math.inf, math.inf, [phi.copy()]
+    for target in targets:
+        for _ in range(50):
+            res = target - sol.r_tip
+            if np.linalg.norm(res) <= 1e-12:
+                break
+            phi = phi + np.linalg.pinv(sol.jacobian) @ res
+            sol = model.solution(phi, force, sol.z)
+        worst = max(worst, float(np.linalg.norm(target - sol.r_tip)))
+        smin = min(smin, float(np.linalg.svd(sol.jacobian, compute_uv=False)[-1]))
+        m = float(min(np.min(phi - lo), np.min(hi - phi)))
+        m = min(m, float(np.min(np.asarray(plant.constraint(phi)))))
+        margin = min(margin, m)
+        phis.append(phi.copy())
+    # the branch is followed in steps of at most 0.02 rad or 2 mm between the solutions
+    scale = np.ones(6) if sc.actuator_scale is None else np.asarray(sc.actuator_scale)
+    path = [phis[0]]
+    for a, b in zip(phis[:-1], phis[1:], strict=True):
+        parts = max(1, int(np.ceil(np.max(np.abs(b - a) / scale) / 0.02)))
+        path += [a + (b - a) * (k + 1) / parts for k in range(parts)]
+    branch = follow_branch(model, np.asarray(path), force)
+    holds = worst <= 1e-9 and smin >= min_sigma and margin >= 0 and branch.holds
+    detail = (f"{samples} points: worst IK residual {worst:.2e} m, smallest singular value "
+              f"{smin:.3f}, smallest limit/constraint margin {margin:.4g}; branch: "
+              f"{branch.detail}")
+    return PathCheck(holds, worst, smin, margin, detail)
+
+
 #: PCR start: chamber gauge pressures (Pa), segment by segment: every chamber near half range
 #: (so each can rise and fall), the first segment bent towards -x, the second back (an S);
 #: the pneumatic robot is not singular when straight (its segments extend), the bend only
@@ -529,6 +669,9 @@ _BUILDERS: dict[str, Callable[[], Scenario]] = {
     "cdr_push": _cdr_push,
     "pcr_lissajous": _pcr_lissajous,
     "pcr_point": _pcr_point,
+    "ctr_cosserat_circle": ctr_cosserat_circle,
+    "ctr_cosserat_point": ctr_cosserat_point,
+    "ctr_cosserat_load": ctr_cosserat_load,
 }
 #: the name of every system in ``models/``
 SCENARIO_NAMES: tuple[str, ...] = tuple(sorted(_BUILDERS))
@@ -748,6 +891,19 @@ class PathCheck:
     detail: str
 
 
+def _path_targets(sc: Scenario, samples: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """The reference's positions at ``samples`` times of the task (m) and the start ``phi0``."""
+    from .blocks.reference import build_reference
+
+    ref = build_reference()
+    over = {k.split(".", 1)[1]: v for k, v in sc.parameters.items() if k.startswith("reference.")}
+    pr = ref.parameter_vector(over)
+    ts = over["t_start"] + np.linspace(0.0, sc.duration, samples)
+    none = np.zeros(0)
+    targets = [np.asarray(ref.output(t, none, none, pr), float).ravel()[:3] for t in ts]
+    return targets, np.array([sc.parameters[f"plant.phi0[{i + 1}]"] for i in range(6)])
+
+
 def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> PathCheck:
     """Check that the reference path of ``sc`` lies in the robot's reachable workspace.
 
@@ -760,16 +916,10 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
     1e-9 m inside the actuator limits (and the CTR's translation constraints) with the
     Jacobian's smallest singular value at least ``min_sigma``.
     """
-    from .blocks.reference import build_reference
-
+    if sc.robot == "ctr_cosserat":  # IK on the compliant model, and its branch followed
+        return check_stable_path(sc, min(samples, 100), min_sigma)
     model = registry.build_robot(sc.robot)
-    ref = build_reference()
-    over = {k.split(".", 1)[1]: v for k, v in sc.parameters.items() if k.startswith("reference.")}
-    pr = ref.parameter_vector(over)
-    ts = over["t_start"] + np.linspace(0.0, sc.duration, samples)
-    none = np.zeros(0)
-    targets = [np.asarray(ref.output(t, none, none, pr), float).ravel()[:3] for t in ts]
-    phi = np.array([sc.parameters[f"plant.phi0[{i + 1}]"] for i in range(6)])
+    targets, phi = _path_targets(sc, samples)
     lo, hi = np.array(model.actuator_lower), np.array(model.actuator_upper)
     worst, smin, margin = 0.0, math.inf, math.inf
     for target in targets:

@@ -61,7 +61,6 @@ to 1e-6 m with ``G J`` raised 1e6 times.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -529,7 +528,9 @@ def build_ctr_cosserat(params: CtrCosseratParams | None = None):
     or a fold ahead (:data:`STATUS_MESSAGES`): the FMU answers Error, so a snap is never passed
     off as a smooth step. Co-Simulation only (no Model Exchange form).
     """
-    from .ctr import ctr_actuators, ctr_constraint_messages, ctr_constraints  # noqa: F401
+    from ..blocks.base import Variable, vector_variables
+    from .actuators import actuator_acceleration
+    from .ctr import ctr_actuators, ctr_constraint_messages, ctr_constraints
     from .model import plant_model
     from .plant_block import (
         SolvedKinematics,
@@ -537,8 +538,6 @@ def build_ctr_cosserat(params: CtrCosseratParams | None = None):
         plant_output_variables,
         plant_output_vector,
     )
-    from ..blocks.base import Variable, vector_variables
-    from .actuators import actuator_acceleration
 
     prm = CtrCosseratParams() if params is None else params
     model = build_ctr_cosserat_model(prm)

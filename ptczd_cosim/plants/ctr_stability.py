@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ModelError
 from .ctr_cosserat import (
     FOLD_RCOND,
     JUMP_TOL,
@@ -25,7 +26,6 @@ from .ctr_cosserat import (
     CtrCosseratModel,
     _vector,
 )
-from ..errors import ModelError
 from .model import check_positive
 
 __all__ = ["BranchScan", "follow_branch", "two_tube_critical_length", "StabilityMap",
@@ -114,12 +114,12 @@ def two_tube_critical_length(k1: float, k2: float, kappa1: float, kappa2: float,
 
     .. math:: \\lambda \\tan\\lambda = L / l_e, \\qquad \\lambda = L \\sqrt{c},
 
-    that is ``tan(lambda) = 1 / (l_e sqrt(c))``, ``lambda = pi / 2`` without transmission (Dupont et al. 2010, sec. IV; the same form
-    with transmission in Gilbert, Hendrick and Webster, "Elastic stability of concentric tube
-    robots: a stability measure and design test", IEEE T-RO 32(1), 2016). Lengths are in m,
-    stiffnesses in N m^2, curvatures in 1/m. With transmission the transmissions are taken
-    fixed while ``L`` varies (pass the ones of the configuration and solve again if they
-    depend on ``L``).
+    that is ``tan(lambda) = 1 / (l_e sqrt(c))``, ``lambda = pi / 2`` without transmission
+    (Dupont et al. 2010, sec. IV; the same form with transmission in Gilbert, Hendrick and
+    Webster, "Elastic stability of concentric tube robots: a stability measure and design
+    test", IEEE T-RO 32(1), 2016). Lengths are in m, stiffnesses in N m^2, curvatures in 1/m.
+    With transmission the transmissions are taken fixed while ``L`` varies (pass the ones of
+    the configuration and solve again if they depend on ``L``).
     """
     for name, v in (("k1", k1), ("k2", k2), ("gj1", gj1), ("gj2", gj2)):
         check_positive(name, v, "N m^2")
@@ -175,9 +175,9 @@ def stability_map(model: CtrCosseratModel, overlaps: Sequence[float], beta_3s: S
 
     Tube 1's base stays at ``beta_1`` (m); tube 2 is placed so that its end lies ``overlap``
     (m) beyond the start of tube 1's precurved part (the overlap of the two precurved parts),
-    tube 3 at each ``beta_3``; ``alpha_2, alpha_3 = spread``. Points whose translations are inadmissible
-    (:func:`~ptczd_cosim.plants.ctr.ctr_constraints`) are marked unstable with ``min_rcond``
-    NaN.
+    tube 3 at each ``beta_3``; ``alpha_2, alpha_3 = spread``. Points whose translations are
+    inadmissible (:func:`~ptczd_cosim.plants.ctr.ctr_constraints`) are marked unstable with
+    ``min_rcond`` NaN.
     """
     from .ctr import ctr_constraints
 

@@ -71,11 +71,13 @@ ROBOTS: Mapping[str, Robot] = MappingProxyType({r.name: r for r in (
           "cdr_cosserat_plant", "tendon-driven continuum robot, quasi-static Cosserat rod",
           export_options=MappingProxyType({"expand": False, "optimisation": "-O1"}),
           drawn=False, check_loops=False),
-    # a root finder inside (MX); a section is a mapaccum of one RK4 step, so the C stays small;
+    # a root finder inside (MX); a section is a mapaccum of one RK4 step, so the C stays small
+    # (1.1 MB); -O1 halves its compile against -O2 (measured 24 s against 45 s, loaded machine);
     # its actuators are the rigid CTR's
     Robot("ctr_cosserat", "ptczd_cosim.plants.ctr_cosserat", "build_ctr_cosserat",
           "ctr_cosserat_plant", "concentric tube robot, bending-torsion Cosserat model, snapping "
-          "reported", export_options=MappingProxyType({"expand": False}), check_loops=False),
+          "reported", export_options=MappingProxyType({"expand": False, "optimisation": "-O1"}),
+          drawn=False, check_loops=False),
     Robot("pcr", "ptczd_cosim.plants.pcr", "build_pcr", "pcr_plant",
           "pneumatic continuum robot, constant curvature with second-order shape dynamics"),
 )})

@@ -66,7 +66,7 @@ def solve_compliant_ctr(tubes, gj, phi, tip_force=(0.0, 0.0, 0.0), nodes=30, tol
     d = 10 + 2 * n  # p (3), q (4), m (3), psi (n), uz (n)
 
     def f_sec(y, length, present, curved):
-        p, q, m = y[0:3], y[3:7], y[7:10]
+        q, m = y[3:7], y[7:10]
         psi, uz = y[10:10 + n], y[10 + n:]
         kk = k * present
         ksum = kk.sum()
