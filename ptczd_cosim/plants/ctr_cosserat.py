@@ -14,7 +14,7 @@ boundary conditions, and the plant block's ``status`` names a fold or a branch j
 
 Notes
 -----
-Frames and unknowns (derivation in ``docs/theory.rst``, section "Concentric tubes that twist").
+Frames and unknowns (the guide page is ``docs/guide/ctr_torsion.rst``).
 The reference frame ``R(s)`` is the material frame of tube 1 (the innermost, which reaches the
 tip); tube ``i`` is rotated by ``theta_i = psi_i - psi_1`` about the common tangent and has
 precurvature ``u_i^* = (0, kappa_i, 0)`` in its own frame on its precurved part (so that at
