@@ -461,13 +461,15 @@ def _cdr_push() -> Scenario:
 # The torsionally compliant CTR (``ctr_cosserat_plant``, :mod:`ptczd_cosim.plants.ctr_cosserat`)
 # runs the rigid CTR's model-free controller unchanged (eq. 15 / eq. 20, the probe of J_A(0),
 # the same actuator units) on a 10 ms step with control at 100 Hz: one solve of the rod costs
-# about a millisecond of generated C. Its start lies inside the stable region of the stability
-# map (docs/guide/ctr_torsion.rst); the rigid CTR's start (precurved overlap of tubes 1 and 2:
-# 40 mm) does not: there the compliant robot has several equilibria. Paths are checked by
-# check_stable_path: check_path on the compliant model, with the equilibrium branch followed.
+# about a millisecond of generated C. Its start has one equilibrium (docs/guide/ctr_torsion.rst);
+# the rigid CTR's start (precurved overlap of tubes 1 and 2: 40 mm) has three. Paths are
+# checked by check_stable_path: check_path on the compliant model, with the equilibrium branch
+# followed along the way (no fold, no jump, rcond >= 0.01).
 #: start of the compliant CTR tasks: alpha (rad), beta (m); the rigid CTR's rotations with the
-#: tubes translated so that the precurved parts of tubes 1 and 2 overlap by 14 mm (the branch
-#: holds over a full turn of tube 1, smallest rcond 0.048 against a fold threshold of 0.01)
+#: tubes translated so that the precurved parts of tubes 1 and 2 overlap by 14 mm (against
+#: 40 mm at the rigid start): one equilibrium at four rotations of tube 1 (24 Newton starts
+#: each), rcond 0.1; a turn of tube 1 by more than about 60 degrees would fold the branch (the
+#: stability map), so the paths are checked along their way (check_stable_path)
 CTR_COSSERAT_PHI0 = (0.0, -2.0, 2.3, -0.18, -0.17, -0.06)
 #: communication step of the compliant tasks, s; the controller steps every step (100 Hz)
 COMPLIANT_STEP = 0.01

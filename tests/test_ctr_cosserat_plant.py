@@ -81,11 +81,9 @@ def test_home_is_the_untwisted_branch_without_a_snap(plant):
 
 
 def test_a_fold_is_reported_not_passed_off(plant):
-    """Two tubes precurved over 1.5 times their closed-form fold length, tube 2 turned once
+    """Two tubes precurved over 1.2 times their closed-form fold length, tube 2 turned once
     around: the branch folds on the way and the block's status names it (the branch lost,
-    a jump or a fold ahead), where 0.9 times that length turns smoothly. (Just above the
-    fold length the hysteresis is narrow and the snap small: at 1.2 times it moves the
-    unknowns by less than jump_tol and is not reported.)"""
+    a jump or a fold ahead), where 0.9 times that length turns smoothly."""
     from ptczd_cosim.plants.ctr_stability import two_tube_critical_length
 
     d = CtrParams()
@@ -109,7 +107,7 @@ def test_a_fold_is_reported_not_passed_off(plant):
                           precurvatures=d.precurvatures[:2],
                           phi_home=(0.0, 0.0, length - 0.5, length - 0.4), n_substeps=100)
         block = cc.build_ctr_cosserat(cc.CtrCosseratParams(tubes=tubes)).block
-        steps = 220
+        steps = 170
         u = np.tile(block.default_inputs(), (steps, 1))
         # tube 2's command turned once around over 1.5 s; the motor loop follows it
         u[:, block.input_names.index("phi_cmd[2]")] = np.minimum(
@@ -120,7 +118,7 @@ def test_a_fold_is_reported_not_passed_off(plant):
     turned = ys[-1][block.output_names.index("phi[2]")]
     assert turned > 2 * math.pi - 0.05, turned
     with pytest.raises(ModelError, match="snapped|near a fold|did not converge"):
-        run(1.5)
+        run(1.2)
 
 
 # ---------------------------------------------------------------------- the FMU

@@ -81,6 +81,7 @@ __all__ = [
     "FOLD_RCOND",
     "JUMP_TOL",
     "build_ctr_cosserat",
+    "branch_distance",
     "STATUS_MESSAGES",
     "CONTINUATION_MAX_SOLVES",
     "PLANT_SUBSTEPS",
@@ -93,9 +94,10 @@ RESIDUAL_TOL = 1e-9
 #: Away from folds it is 0.05 .. 0.2 on the default tube set; it falls to 0 linearly in the
 #: distance to the fold, so 0.01 leaves a margin of about a tenth of the way there.
 FOLD_RCOND = 1e-2
-#: Largest change of the solution (inf-norm, 1/m of twist rate or base moment per stiffness)
-#: between the first-order prediction from the last step and the converged solution that still
-#: counts as the continued branch; a snap moves the twist rates by several 1/m.
+#: Largest distance (:func:`branch_distance`: inf-norm of the twist rates ``u_iz(0)`` in 1/m
+#: and of the base moment per total stiffness in 1/m) between the first-order prediction from
+#: the last step and the converged solution that still counts as the continued branch; a snap
+#: moves tube 1's twist rate by several 1/m, a 10 ms step of the plant by far less than 0.01.
 JUMP_TOL = 0.5
 #: RK4 steps of the motor loops per communication step of the default plant: at the compliant
 #: scenarios' 10 ms step, 0.1 ms, the internal step of the rigid plant (10 steps at 1 ms)
@@ -281,6 +283,20 @@ class CtrCosseratModel:
                 f"{f.tolist()} N: residual {res:.3g} > {RESIDUAL_TOL:g} (1/m) after at "
                 f"most {self.params.newton_max_iter} Newton iterations")
         return CtrSolution(r, jac, z, res, rcond, float(np.sign(det)))
+
+
+def branch_distance(params: CtrCosseratParams, dz):
+    """Distance between two solutions ``z`` (difference ``dz``, any CasADi type or array) in
+    physical units: the inf-norm of the twist rates ``u_iz(0) = z_i sum(k) / G_i J_i`` (1/m)
+    and of the base moment per total stiffness (1/m), compared with :data:`JUMP_TOL`.
+
+    The unknowns hold the tubes' torques per total bending stiffness; for the torsionally soft
+    inner tube that is a twenty-fifth of its twist rate, so a snap that winds it up by several
+    1/m would stay below the tolerance in the raw unknowns.
+    """
+    k_total = float(sum(params.bending_stiffness()))
+    weights = [k_total / g for g in params.torsional_stiffness()] + [1.0, 1.0]
+    return ca.norm_inf(ca.DM(weights) * dz)
 
 
 def _vector(name: str, values, n: int, unit: str) -> np.ndarray:
@@ -617,7 +633,7 @@ def build_ctr_cosserat(params: CtrCosseratParams | None = None):
         pred = (z + ca.mtimes(ca.reshape(sens, nz, na), xa_next[:na] - phi_prev)
                 + ca.mtimes(ca.reshape(sens_f, nz, 3), f_tip - f_prev))
         y, z_n, s_n, sf_n, d_n, ok, rc, res = solve_step(xa_next, f_tip, pred, y_prev)
-        jumped = ca.norm_inf(z_n - pred) > jump_tol
+        jumped = branch_distance(prm, z_n - pred) > jump_tol
         flipped = ca.sign(d_n) != ca.sign(det_prev)
         code = _status_of(res, jumped, flipped, rc, fold_rcond)
         keep = [ca.if_else(ok, a, b) for a, b in ((z_n, z), (s_n, sens), (sf_n, sens_f),
@@ -628,7 +644,8 @@ def build_ctr_cosserat(params: CtrCosseratParams | None = None):
     parameters = (
         Variable("fold_rcond", "1", "rcond of the boundary-condition Jacobian below which "
                  "the status reports a fold ahead", FOLD_RCOND, 0.0, 1.0),
-        Variable("jump_tol", "1/m", "largest distance (inf-norm of the unknowns) of Newton's "
+        Variable("jump_tol", "1/m", "largest distance (inf-norm of the twist rates and base "
+                 "moment per stiffness, branch_distance) of Newton's "
                  "solution from the continued branch's prediction not counted as a snap",
                  JUMP_TOL, 0.0, None),
     )

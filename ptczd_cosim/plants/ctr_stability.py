@@ -25,11 +25,20 @@ from .ctr_cosserat import (
     RESIDUAL_TOL,
     CtrCosseratModel,
     _vector,
+    branch_distance,
 )
 from .model import check_positive
 
 __all__ = ["BranchScan", "follow_branch", "two_tube_critical_length", "StabilityMap",
-           "stability_map", "rotation_sweep"]
+           "stability_map", "rotation_sweep", "equilibria", "MULTISTART_GUESSES",
+           "DISTINCT_TIP", "REFINEMENTS"]
+
+#: Newton starts of :func:`equilibria`: seeded normal guesses of the torque unknowns
+#: (standard deviation 0.6, i.e. twist rates up to ~30 1/m in the soft inner tube), base
+#: moments zero
+MULTISTART_GUESSES = 24
+#: two equilibria are distinct when their tips are farther apart than this, m
+DISTINCT_TIP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -62,28 +71,51 @@ class BranchScan:
     detail: str
 
 
+#: Halvings of a step whose solution left the prediction before it counts as a jump
+#: (:func:`follow_branch`): a steep but smooth branch is followed in up to 16 sub-steps, a snap
+#: stays a jump however short the step
+REFINEMENTS = 4
+
+
+def _continued(model, f, z, phi_prev, dz_dphi, phi, depth):
+    """Newton from the prediction at ``phi``; on a jump the step is halved (``depth`` times).
+    Returns ``(z, linearisation, continued)``."""
+    pred = z + dz_dphi @ (phi - phi_prev)
+    z_new = np.asarray(model.solve(pred, np.r_[phi, f]), dtype=float).ravel()
+    lin = model.linearise(z_new, phi, f)
+    ok = (float(lin[3]) <= RESIDUAL_TOL
+          and float(branch_distance(model.params, z_new - pred)) <= JUMP_TOL)
+    if ok or depth == 0:
+        return z_new, lin, ok
+    mid = 0.5 * (phi_prev + phi)
+    z_mid, lin_mid, ok_mid = _continued(model, f, z, phi_prev, dz_dphi, mid, depth - 1)
+    if not ok_mid:
+        return z_mid, lin_mid, False
+    return _continued(model, f, z_mid, mid, np.asarray(lin_mid[2], dtype=float), phi,
+                      depth - 1)
+
+
 def follow_branch(model: CtrCosseratModel, phis, tip_force: Sequence[float] = (0.0, 0.0, 0.0),
                   guess: Sequence[float] | None = None) -> BranchScan:
     """Follow the equilibrium from ``phis[0]`` along the path ``phis`` (K x 2 N) as the plant
     block does: Newton from the first-order prediction ``z + dz/dphi (phi_k - phi_{k-1})``; a
-    point counts as a fold when the converged solution is more than :data:`JUMP_TOL` from the
-    prediction, ``det g_z`` changes sign or ``rcond < FOLD_RCOND``.
+    step whose solution is more than :data:`JUMP_TOL` (in
+    :func:`~ptczd_cosim.plants.ctr_cosserat.branch_distance`) from the prediction is halved up
+    to :data:`REFINEMENTS` times; a point counts as a fold when the jump remains, ``det g_z``
+    changes sign or ``rcond < FOLD_RCOND``.
     """
     phis = np.atleast_2d(np.asarray(phis, dtype=float))
     f = _vector("tip_force", tip_force, 3, "N")
     first = model.solution(phis[0], f, guess)
     z, phi_prev, det_prev = first.z, phis[0], None
-    dz_dphi = model.linearise(z, phis[0], f)[2]
-    dz_dphi = np.asarray(dz_dphi, dtype=float)
+    dz_dphi = np.asarray(model.linearise(z, phis[0], f)[2], dtype=float)
     tips, rconds, dets, fold = [], [], [], None
     for k, phi in enumerate(phis):
-        pred = z + dz_dphi @ (phi - phi_prev)
-        z_new = np.asarray(model.solve(pred, np.r_[phi, f]), dtype=float).ravel()
-        r, _, dz, res, rcond, det, _ = model.linearise(z_new, phi, f)
+        z_new, lin, continued = _continued(model, f, z, phi_prev, dz_dphi, phi, REFINEMENTS)
+        r, _, dz, res, rcond, det, _ = lin
         res, rcond, det = float(res), float(rcond), float(det)
-        jumped = not res <= RESIDUAL_TOL or np.max(np.abs(z_new - pred)) > JUMP_TOL
         flipped = det_prev is not None and np.sign(det) != np.sign(det_prev)
-        if fold is None and (jumped or flipped or rcond < FOLD_RCOND):
+        if fold is None and (not continued or flipped or rcond < FOLD_RCOND):
             fold = k
         tips.append(np.asarray(r, dtype=float).ravel() if res <= RESIDUAL_TOL
                     else np.full(3, np.nan))
@@ -95,8 +127,6 @@ def follow_branch(model: CtrCosseratModel, phis, tip_force: Sequence[float] = (0
     detail = (f"{len(phis)} points: smallest rcond {np.nanmin(rc):.3g}, "
               + ("no fold" if fold is None else f"fold at point {fold}"))
     return BranchScan(fold is None, np.asarray(tips), rc, np.asarray(dets), fold, detail)
-
-
 
 
 def two_tube_critical_length(k1: float, k2: float, kappa1: float, kappa2: float, gj1: float,
@@ -135,6 +165,26 @@ def two_tube_critical_length(k1: float, k2: float, kappa1: float, kappa2: float,
     return math.atan2(1.0, le * root_c) / root_c
 
 
+def equilibria(model: CtrCosseratModel, phi: Sequence[float],
+               tip_force: Sequence[float] = (0.0, 0.0, 0.0),
+               guesses: int = MULTISTART_GUESSES, seed: int = 0) -> np.ndarray:
+    """The distinct equilibria Newton finds at ``phi`` from seeded guesses (multi-start): their
+    tips, m, shape (K, 3). More than one: the equilibrium is not unique there."""
+    n = model.params.n_tubes
+    a = _vector("phi", phi, 2 * n, "rad and m")
+    f = _vector("tip_force", tip_force, 3, "N")
+    g = np.random.default_rng(seed).normal(scale=0.6, size=(guesses, n + 2))
+    g[:, n:] = 0.0
+    tips: list[np.ndarray] = []
+    for guess in g:
+        r, _, _, res, _, _ = model.tip(a, f, guess)
+        if float(res) <= RESIDUAL_TOL:
+            r = np.asarray(r, dtype=float).ravel()
+            if all(np.linalg.norm(r - q) > DISTINCT_TIP for q in tips):
+                tips.append(r)
+    return np.asarray(tips).reshape(-1, 3)
+
+
 def rotation_sweep(phi: Sequence[float], n_tubes: int, samples: int = 73) -> np.ndarray:
     """Actuations that turn tube 1 once around (``alpha_1 + [0, 2 pi]``), the rest fixed."""
     phi = np.asarray(phi, dtype=float)
@@ -159,6 +209,9 @@ class StabilityMap:
         Smallest fold measure over that turn.
     spread : tuple of float
         ``alpha_2, alpha_3`` of the map, rad.
+    n_equilibria : numpy.ndarray (I, J) of int
+        Most distinct equilibria :func:`equilibria` finds at four rotations of tube 1 (0,
+        pi/2, pi, 3 pi/2); 1: unique there (0: inadmissible).
     """
 
     overlap: np.ndarray
@@ -166,12 +219,14 @@ class StabilityMap:
     stable: np.ndarray
     min_rcond: np.ndarray
     spread: tuple[float, float]
+    n_equilibria: np.ndarray
 
 
 def stability_map(model: CtrCosseratModel, overlaps: Sequence[float], beta_3s: Sequence[float],
                   beta_1: float = -0.16, spread: tuple[float, float] = (0.0, 0.0),
                   samples: int = 37) -> StabilityMap:
-    """Follow the branch over a full turn of tube 1 at every point of a translation grid.
+    """Follow the branch over a full turn of tube 1 at every point of a translation grid, and
+    count the equilibria there (:func:`equilibria` at four rotations of tube 1).
 
     Tube 1's base stays at ``beta_1`` (m); tube 2 is placed so that its end lies ``overlap``
     (m) beyond the start of tube 1's precurved part (the overlap of the two precurved parts),
@@ -186,6 +241,7 @@ def stability_map(model: CtrCosseratModel, overlaps: Sequence[float], beta_3s: S
     overlaps, beta_3s = np.asarray(overlaps, float), np.asarray(beta_3s, float)
     stable = np.zeros((overlaps.size, beta_3s.size), dtype=bool)
     rcond = np.full(stable.shape, np.nan)
+    count = np.zeros(stable.shape, dtype=int)
     for i, ov in enumerate(overlaps):
         start_1 = beta_1 + lengths[0] - curved[0]
         beta_2 = start_1 + ov - lengths[1]
@@ -199,4 +255,7 @@ def stability_map(model: CtrCosseratModel, overlaps: Sequence[float], beta_3s: S
                 continue
             stable[i, j] = scan.holds
             rcond[i, j] = float(np.nanmin(scan.rcond))
-    return StabilityMap(overlaps, beta_3s, stable, rcond, tuple(float(v) for v in spread))
+            count[i, j] = max(len(equilibria(model, phi + [a, 0, 0, 0, 0, 0]))
+                              for a in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi))
+    return StabilityMap(overlaps, beta_3s, stable, rcond, tuple(float(v) for v in spread),
+                        count)
