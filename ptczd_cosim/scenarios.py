@@ -916,7 +916,8 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
     resolution as the pseudo-inverse laws, so the configurations found are the ones the
     controllers head for. The check holds when every point is solved to
     1e-9 m inside the actuator limits (and the CTR's translation constraints) with the
-    Jacobian's smallest singular value at least ``min_sigma``.
+    Jacobian's smallest singular value at least ``min_sigma``. On the compliant CTR (robot
+    ``ctr_cosserat``) it is :func:`check_stable_path` with at most 100 samples.
     """
     if sc.robot == "ctr_cosserat":  # IK on the compliant model, and its branch followed
         return check_stable_path(sc, min(samples, 100), min_sigma)
