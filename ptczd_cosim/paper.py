@@ -111,14 +111,20 @@ def paper_runs(stop_time: float | None = None, models: str | Path | None = None,
     SSD's), for the figures and the Jacobian table. ``point_count`` random targets per robot
     (:data:`POINT_SEEDS`) run on the point-to-point systems (group ``"point"``).
     """
-    from .scenarios import PAPER_SCENARIOS, ROBUSTNESS_SCENARIOS, noise_parameters, point_targets
+    from .scenarios import (
+        COMPLIANT_SCENARIOS,
+        PAPER_SCENARIOS,
+        ROBUSTNESS_SCENARIOS,
+        noise_parameters,
+        point_targets,
+    )
     from .table1 import load_table1
 
     folder = models_dir() if models is None else Path(models)
     gains = dict(table1_gains or {})
     methods = load_table1(folder / "table1.toml").methods
     runs = []
-    for name in (*PAPER_SCENARIOS, *ROBUSTNESS_SCENARIOS):
+    for name in (*PAPER_SCENARIOS, *ROBUSTNESS_SCENARIOS, *COMPLIANT_SCENARIOS):
         info = ScenarioInfo.from_ssd(folder / f"{name}.ssd")
         runs.append(PaperRun(name, name, {}, info.t_conv, True, "scenario",
                              {"method": "ours", "noise": "free"}))
@@ -475,6 +481,7 @@ def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Pa
     import fmpy
 
     from .fmu.build import MANIFEST
+    from .report_compliant import compliant_ctr_lines
 
     wall, total = walls
     single = sum(o.wall_seconds for o in outcomes if not o.reused)
@@ -510,6 +517,7 @@ def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Pa
                      f"{_fmt(o.e0)} | {_fmt(o.e_rmse)} | {o.estimator_active_fraction:.3f} | "
                      f"{_fmt(o.jacobian_rel_err_start)} / {_fmt(o.jacobian_rel_err_end)} |")
     lines += robots_table_lines(outcomes, models_dir)
+    lines += compliant_ctr_lines(outcomes, models_dir, out / "runs")
     lines += _point_lines(points)
     lines += ["", "## Jacobian estimation", "",
               "Median over the task of ||J_A - J||_F / ||J||_F against the plant's exact "

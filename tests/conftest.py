@@ -101,7 +101,7 @@ def lissajous_models(fmu_dir) -> Path:
     from ptczd_cosim.fmu.build import ensure_fmu
 
     for name in LISSAJOUS_FMUS:
-        ensure_fmu(name, fmu_dir)
+        ensure_fmu(name, fmu_dir, model_exchange=False)
     models = fmu_dir.parent / "lissajous_models"  # its SSDs' ../fmus is fmu_dir
     if not models.exists():
         shutil.copytree(REPO / "models", models)
