@@ -77,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--levels", nargs="+", default=["-O0", "-O1", "-O2"])
+    parser.add_argument("--rst", type=Path, default=None,
+                        help="also write the rows as a reStructuredText list-table here")
     args = parser.parse_args(argv)
     unknown = sorted(set(args.names) - set(CATALOGUE))
     if unknown:
@@ -86,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{'step/best':>9s} {'max rel diff':>12s}")
     print(f"{'':20s} {'MB':>8s} {'':>5s} {'CPU s':>8s} {'us':>9s} {'':>9s} "
           f"{'vs default':>12s}")
+    table = [".. list-table::", "   :header-rows: 1", ""]
+    table += _rst_row(["FMU", "``model.c`` (MB)", "level", "compile (CPU s)", "step (us)",
+                       "step / best", "max rel. diff. vs the catalogue's level"])
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.names:
             rows = measure(name, args.levels, args.steps, args.repeats, Path(tmp))
@@ -95,8 +100,18 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:20s} {r['model_c_mb']:8.2f} {r['level']:>5s} "
                       f"{r['compile_cpu_s']:8.1f} {r['step_us']:9.1f} "
                       f"{r['step_us'] / best:9.2f} {r['rel_diff']:12.1e}{mark}", flush=True)
+                table += _rst_row([f"``{name}``", f"{r['model_c_mb']:.2f}",
+                                   f"{r['level']}{mark}", f"{r['compile_cpu_s']:.1f}",
+                                   f"{r['step_us']:.1f}", f"{r['step_us'] / best:.2f}",
+                                   f"{r['rel_diff']:.1e}"])
     print("* the catalogue's level now")
+    if args.rst is not None:
+        args.rst.write_text("\n".join(table) + "\n", encoding="utf-8")
     return 0
+
+
+def _rst_row(cells: list[str]) -> list[str]:
+    return [f"   * - {cells[0]}", *(f"     - {c}" for c in cells[1:])]
 
 
 if __name__ == "__main__":
