@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 __all__ = ["atomic_write", "atomic_write_text", "atomic_write_bytes", "check_output_file",
-           "check_output_dir", "failed_name", "unsafe_member"]
+           "check_output_dir", "failed_name", "unsafe_member", "write_csv"]
 
 #: permissions of written files (readable by everyone, as an ordinary ``open(..., "w")`` gives)
 FILE_MODE = 0o644
@@ -54,6 +54,19 @@ def atomic_write(path: str | Path, write: Callable[[Path], object], suffix: str 
 def atomic_write_text(path: str | Path, text: str, mode: int = FILE_MODE) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_write`)."""
     return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), mode=mode)
+
+
+def write_csv(path: str | Path, header, rows) -> Path:
+    """A CSV file of ``header`` and ``rows`` (sequences of cells), written atomically."""
+    import csv
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(rows)
+
+    return atomic_write(path, write, ".csv")
 
 
 def atomic_write_bytes(path: str | Path, data: bytes, mode: int = FILE_MODE) -> Path:

@@ -7,7 +7,8 @@ Definitions (used for Table I and the convergence table of the paper's studies):
   ``e_rmse = sqrt(mean(e_norm^2))`` and ``e_max = max(e_norm)`` over them (Table I of Tan, Yu
   and Huang reports these "at the steady state");
 * measured convergence time: the first task time after which ``e_norm`` stays below
-  ``rel * e_norm(0)`` (``rel = 1e-3`` by default) until the end of the run;
+  ``rel * e_norm(0)`` (``rel = 1e-3`` by default) until the end of the run; to an absolute
+  band, the same with the level ``band`` (m; :data:`CONVERGED_ABS` = 10 um by default);
 * Jacobian error: ``||J_A - J||_F / ||J||_F`` per sample.
 """
 
@@ -29,6 +30,9 @@ __all__ = [
 
 #: Relative error level that defines the measured convergence time.
 CONVERGED_REL = 1e-3
+#: Absolute error level of the convergence time to a fixed band, m (10 um: a tenth of the
+#: Table I noise's standard deviation, far above the noise-free runs' floors)
+CONVERGED_ABS = 1e-5
 
 
 def _as_2d(name: str, a) -> np.ndarray:
@@ -65,8 +69,10 @@ def steady_state(tau, e_norm, t_from: float) -> tuple[float, float]:
     return float(np.sqrt(np.mean(e[sel] ** 2))), float(np.max(e[sel]))
 
 
-def convergence_time(tau, e_norm, rel: float = CONVERGED_REL) -> float:
-    """First task time (s) after which ``e_norm <= rel * e_norm(tau=0)`` holds to the end.
+def convergence_time(tau, e_norm, rel: float = CONVERGED_REL,
+                     band: float | None = None) -> float:
+    """First task time (s) after which ``e_norm <= rel * e_norm(tau=0)`` holds to the end, or
+    ``e_norm <= band`` (m) when ``band`` is given (then ``rel`` is not used).
 
     ``tau = 0`` is the first sample with ``tau >= 0``; returns ``inf`` if the error is above the
     level at the last sample.
@@ -75,11 +81,13 @@ def convergence_time(tau, e_norm, rel: float = CONVERGED_REL) -> float:
     _check_time(tau, e)
     if not (0 < rel < 1):
         raise ValueError(f"rel = {rel}; expected 0 < rel < 1")
+    if band is not None and not (math.isfinite(band) and band > 0):
+        raise ValueError(f"band = {band} m; expected a finite level > 0 m")
     start = np.flatnonzero(tau >= 0)
     if start.size == 0:
         raise ValueError("no sample at task time >= 0")
     i0 = start[0]
-    level = rel * e[i0]
+    level = rel * e[i0] if band is None else band
     above = np.flatnonzero(e[i0:] > level)
     if above.size == 0:
         return float(tau[i0])
@@ -106,6 +114,7 @@ class TrackingMetrics:
     e_max: float
     t_conv: float
     t_conv_design: float
+    t_conv_abs: float = math.nan  #: convergence time to the band :data:`CONVERGED_ABS`, s
 
 
 def tracking_metrics(tau, r_d, r_a, t_conv_design: float) -> TrackingMetrics:
@@ -114,4 +123,5 @@ def tracking_metrics(tau, r_d, r_a, t_conv_design: float) -> TrackingMetrics:
     tau = np.asarray(tau, float)
     rmse, emax = steady_state(tau, e, t_conv_design)
     i0 = int(np.flatnonzero(tau >= 0)[0])
-    return TrackingMetrics(float(e[i0]), rmse, emax, convergence_time(tau, e), float(t_conv_design))
+    return TrackingMetrics(float(e[i0]), rmse, emax, convergence_time(tau, e),
+                           float(t_conv_design), convergence_time(tau, e, band=CONVERGED_ABS))

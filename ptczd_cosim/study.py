@@ -264,6 +264,9 @@ class RunMetrics:
         Measured convergence time (:func:`~ptczd_cosim.metrics.convergence_time`), s.
     t_conv_design : float
         The design convergence time t_c of eq. (8), s.
+    t_conv_abs : float
+        Measured convergence time to the absolute band
+        :data:`~ptczd_cosim.metrics.CONVERGED_ABS` (10 um), s.
     jacobian_error_median : float
         Median over task time >= 0 of ||J_A - J||_F / ||J||_F (NaN when J, J_A were not
         recorded).
@@ -288,6 +291,7 @@ class RunMetrics:
     estimator_active_fraction: float = math.nan
     jacobian_rel_err_start: float = math.nan
     jacobian_rel_err_end: float = math.nan
+    t_conv_abs: float = math.nan
 
 
 def push_phases(tau, e, window: tuple[float, float], t_conv: float) -> dict[str, float]:
@@ -354,4 +358,4 @@ def result_metrics(result: SimulationResult, t_control: float, t_conv: float,
     if push_window is not None:
         phases = push_phases(tau, error_norm(rd, ra), push_window, t_conv)
     return RunMetrics(m.e0, m.e_rmse, m.e_max, m.t_conv, m.t_conv_design, jerr, phases,
-                      active, j_start, j_end)
+                      active, j_start, j_end, m.t_conv_abs)

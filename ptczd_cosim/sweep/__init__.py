@@ -4,6 +4,8 @@ A :class:`SweepSpec` names a scenario (``models/<scenario>.ssd`` with its parame
 source of truth) and the parameters to vary:
 
 * ``grid``: axes of values; every combination is run (a Cartesian product, in axis order);
+* ``cases``: explicit points whose values vary together (a target's three coordinates), each
+  combined with every grid point;
 * ``random``: parameters drawn from a :class:`Sample` distribution (uniform, normal, or integers
   such as noise seeds), ``samples`` draws from ``numpy.random.default_rng(seed)``. The draws are
   made once and combined with every grid point, so draw ``k`` is the same at every grid point

@@ -20,8 +20,9 @@ from .spec import SweepSpec
 
 __all__ = ["RunSpec", "plan_runs", "RUN_FORMAT"]
 
-#: version of the run-identity recipe and of the run files (changing either changes every id)
-RUN_FORMAT = 2
+#: version of the run-identity recipe and of the run files (changing either changes every id);
+#: 3: records carry ``t_conv_abs``
+RUN_FORMAT = 3
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,7 @@ def plan_runs(spec: SweepSpec) -> list[RunSpec]:
                 f"parameter {n!r}: no component {comp!r}; components are {sorted(infos)}"
             )
         infos[comp].settable(var)
-    for n in (*spec.recorded, *((spec.t_conv,) if spec.t_conv is not None else ())):
+    for n in (*spec.recorded, *((spec.t_conv,) if isinstance(spec.t_conv, str) else ())):
         comp, _, var = n.partition(".")
         if comp not in infos:
             raise ValueError(

@@ -30,8 +30,8 @@ __all__ = [
     "OUTPUTS",
 ]
 
-#: metrics of a run, as in :class:`~ptczd_cosim.study.RunMetrics` (m, m, m, s, s)
-METRICS = ("e0", "e_rmse", "e_max", "t_conv", "t_conv_design")
+#: metrics of a run, as in :class:`~ptczd_cosim.study.RunMetrics` (m, m, m, s, s, s)
+METRICS = ("e0", "e_rmse", "e_max", "t_conv", "t_conv_design", "t_conv_abs")
 #: distributions of :class:`Sample` and the names of their two numbers
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "integers": ("low", "high")}
 #: the package's scenario files (:func:`ptczd_cosim.study.models_dir`)
@@ -107,6 +107,10 @@ class SweepSpec:
         Scenario name: the system is ``<models_dir>/<scenario>.ssd``.
     grid : mapping
         ``component.variable`` -> sequence of values (SI units of the variable).
+    cases : sequence of mapping
+        Explicit points, each ``component.variable`` -> value, all with the same names (values
+        that vary together, such as the three coordinates of a target); every case is combined
+        with every grid point (cases vary slowest).
     random : mapping
         ``component.variable`` -> :class:`Sample`.
     samples : int
@@ -124,9 +128,10 @@ class SweepSpec:
         Per run: the recorded signals as NPZ plus the JSON record, or the JSON record alone.
     record : sequence of str
         Variables recorded besides the metric signals (``reference.r_d``, ``plant.r_a``).
-    t_conv : str or None
+    t_conv : str, float or None
         Parameter holding the design convergence time (start of the steady state, s); read per
-        run, so sweeping it works. None: the scenario's t_c from its SSD
+        run, so sweeping it works. A number: the start of the steady state itself (s), the same
+        in every run. None: the scenario's t_c from its SSD
         (:attr:`~ptczd_cosim.ssp.ScenarioInfo.t_conv`; for controllers without a t_c
         parameter, such as the baselines). The task's time 0 (start of control, s) is the scenario's
         ``t_control`` (:class:`~ptczd_cosim.ssp.ScenarioInfo`).
@@ -141,6 +146,7 @@ class SweepSpec:
 
     scenario: str
     grid: Mapping[str, Sequence[float]] = field(default_factory=dict)
+    cases: Sequence[Mapping[str, float]] = ()
     random: Mapping[str, Sample] = field(default_factory=dict)
     samples: int = 0
     seed: int = 0
@@ -149,7 +155,7 @@ class SweepSpec:
     stop_time: float | None = None
     output: str = "npz"
     record: Sequence[str] = ()
-    t_conv: str | None = "controller.t_conv"
+    t_conv: str | float | None = "controller.t_conv"
     models_dir: str | Path | None = None
     fmu_dir: str | Path | None = None
     name: str = ""
@@ -166,8 +172,19 @@ class SweepSpec:
         object.__setattr__(self, "derived", {k: str(v) for k, v in self.derived.items()})
         object.__setattr__(self, "random", dict(self.random))
         object.__setattr__(self, "record", tuple(self.record))
+        object.__setattr__(self, "cases", tuple(
+            {k: float(v) for k, v in c.items()} for c in self.cases))
+        case_names = list(self.cases[0]) if self.cases else []
+        for c in self.cases:
+            if list(c) != case_names or not case_names:
+                raise ValueError(f"cases: {list(c)} after {case_names}; expected the same "
+                                 "non-empty names in every case")
+            bad = [v for v in c.values() if not math.isfinite(v)]
+            if bad:
+                raise ValueError(f"cases: values {bad}; expected finite numbers")
         seen: dict[str, str] = {}
         for what, names in (
+            ("cases", case_names),
             ("grid", self.grid),
             ("random", self.random),
             ("fixed", self.fixed),
@@ -204,7 +221,12 @@ class SweepSpec:
             raise ValueError(f"stop_time = {self.stop_time} s; expected a finite time > 0")
         if self.output not in OUTPUTS:
             raise ValueError(f"output {self.output!r}; expected one of {OUTPUTS}")
-        for n in (*self.record, *((self.t_conv,) if self.t_conv is not None else ())):
+        if isinstance(self.t_conv, (int, float)):
+            if not (math.isfinite(self.t_conv) and self.t_conv >= 0):
+                raise ValueError(f"t_conv = {self.t_conv} s; expected a parameter name or a "
+                                 "finite start of the steady state >= 0 s")
+            object.__setattr__(self, "t_conv", float(self.t_conv))
+        for n in (*self.record, *((self.t_conv,) if isinstance(self.t_conv, str) else ())):
             check_name("variable", n)
 
     @property
@@ -215,21 +237,22 @@ class SweepSpec:
 
     @property
     def swept(self) -> tuple[str, ...]:
-        """Names that vary or are computed: grid, random, derived (the summary's columns)."""
-        return (*self.grid, *self.random, *self.derived)
+        """Names that vary or are computed: cases, grid, random, derived (the summary's
+        columns)."""
+        return (*(self.cases[0] if self.cases else ()), *self.grid, *self.random, *self.derived)
 
     @property
     def recorded(self) -> tuple[str, ...]:
         return METRIC_SIGNALS + tuple(n for n in self.record if n not in METRIC_SIGNALS)
 
     def points(self) -> list[dict[str, float]]:
-        """The swept values of every run (grid x draws), before derived values."""
+        """The swept values of every run (cases x grid x draws), before derived values."""
         grid = list(itertools.product(*self.grid.values())) if self.grid else [()]
         rng = np.random.default_rng(int(self.seed))
         draws = {n: s.draw(rng, int(self.samples)) for n, s in self.random.items()}
         out = []
-        for g in grid:
-            base = dict(zip(self.grid, g, strict=True))
+        for case, g in itertools.product(self.cases or ({},), grid):
+            base = {**case, **dict(zip(self.grid, g, strict=True))}
             for k in range(max(1, int(self.samples))):
                 out.append({**base, **{n: float(d[k]) for n, d in draws.items()}})
         return out
@@ -240,6 +263,7 @@ class SweepSpec:
             "scenario": self.scenario,
             "name": self.name,
             "grid": {k: list(v) for k, v in self.grid.items()},
+            **({"cases": [dict(c) for c in self.cases]} if self.cases else {}),
             "random": {
                 "samples": self.samples,
                 "seed": self.seed,
@@ -266,6 +290,7 @@ _SPEC_KEYS = {
     "scenario",
     "name",
     "grid",
+    "cases",
     "random",
     "fixed",
     "derived",
@@ -308,6 +333,7 @@ def spec_from_mapping(data: Mapping[str, object], base: str | Path | None = None
         scenario=str(data["scenario"]),
         name=str(data.get("name", "")),
         grid=dict(data.get("grid") or {}),
+        cases=tuple(dict(c) for c in data.get("cases") or ()),
         random={n: Sample.from_mapping(m) for n, m in dict(rnd.get("parameters") or {}).items()},
         samples=int(rnd.get("samples", 0)),
         seed=int(rnd.get("seed", 0)),
