@@ -58,6 +58,7 @@ __all__ = [
     "cdr_lissajous",
     "point_scenario",
     "point_targets",
+    "start_error_targets",
     "POINT_T_CONV",
     "system_structure",
     "write_models",
@@ -318,34 +319,44 @@ def _point_base(robot: str) -> tuple[str, tuple[float, ...], object, tuple | Non
     return "Two-segment CDR (PCC, motor PID tendons)", CDR_PHI0, CDR_PROBE, None
 
 
-def _start_tip(robot: str) -> np.ndarray:
-    """Tip position at the start of the point-to-point task on ``robot``, m."""
-    return np.asarray(registry.build_robot(robot).tip(_point_base(robot)[1]), float)
+def _start_tip(robot: str, model=None) -> np.ndarray:
+    """Tip position at the start of the point-to-point task on ``robot``, m (``model``: the
+    robot's model when built already)."""
+    model = registry.build_robot(robot) if model is None else model
+    return np.asarray(model.tip(_point_base(robot)[1]), float)
 
 
 def point_scenario(robot: str, target: Sequence[float] | None = None,
-                   name: str | None = None) -> Scenario:
+                   name: str | None = None, method: str = "ours") -> Scenario:
     """The point-to-point task on ``robot`` (``"ctr"`` or ``"cdr"``): after J_A(0) probing the
     tip moves to ``target`` (m; default the start tip plus :data:`POINT_OFFSET`) and holds it,
     t_c = 5 s, 10 s; the controller's own defaults, estimator on (Sec. IV-A-3 shows it on the
-    CTR)."""
+    CTR). ``method`` (``"ours"``, ``"oznd"``, ``"akf"``) picks the controller; the baselines get
+    ours' excitation at rest (``excite``, a parameter of the shared interface), so that every
+    method sees the same signals."""
     if robot not in ("ctr", "cdr"):
         raise ValueError(f"robot = {robot!r}; expected 'ctr' or 'cdr'")
-    return _point_scenario(robot, _start_tip(robot), target, name)
+    if method not in _CONTROLLER_FMU:
+        raise ValueError(f"method = {method!r}; expected one of {sorted(_CONTROLLER_FMU)}")
+    return _point_scenario(robot, _start_tip(robot), target, name, method)
 
 
-def _point_scenario(robot: str, r0: np.ndarray, target, name) -> Scenario:
+def _point_scenario(robot: str, r0: np.ndarray, target, name, method: str = "ours") -> Scenario:
     """:func:`point_scenario` from the start tip ``r0`` (m)."""
+    from .controllers.ptczd import ControllerParams
+
     label, phi0, probe, scale = _point_base(robot)
     goal = r0 + np.asarray(POINT_OFFSET) if target is None else np.asarray(target, float)
     dist = 1e3 * float(np.linalg.norm(goal - r0))
+    extra = {} if method == "ours" else {"controller.excite": ControllerParams.excite}
     return _base(
-        name or f"{robot}_point",
+        name or (f"{robot}_point" if method == "ours" else f"{robot}_point_{method}"),
         f"{label} moves its tip to a point {dist:.0f} mm away and holds it, t_c = "
-        f"{POINT_T_CONV:g} s, 10 s; estimator on throughout; Sec. IV-A-3.",
-        robot, "ours", POINT_T_CONV, phi0, probe,
+        f"{POINT_T_CONV:g} s, 10 s; estimator on throughout; Sec. IV-A-3"
+        + ("." if method == "ours" else f" ({method}, with ours' excitation at rest)."),
+        robot, method, POINT_T_CONV, phi0, probe,
         {"path": 0.0, **{f"center[{i + 1}]": float(c) for i, c in enumerate(goal)}}, 10.0,
-        actuator_scale=scale)
+        actuator_scale=scale, extra_parameters=extra)
 
 
 @functools.cache
@@ -368,17 +379,59 @@ def point_targets(robot: str, count: int = 20, seed: int = 0,
         raise ValueError(f"count = {count!r}; expected an integer >= 0")
     if count == 0:
         return ()
-    r0 = _start_tip(robot)
+    model = registry.build_robot(robot)
+    r0 = _start_tip(robot, model)
     rng = np.random.default_rng(seed)
     out: list[tuple[float, float, float]] = []
+    draws = _reachable_draws(robot, r0, rng, lambda: rng.uniform(*distance), model)
     for _ in range(max_draws):
-        u = rng.normal(size=3)
-        goal = r0 + rng.uniform(*distance) * u / np.linalg.norm(u)
-        if check_path(_point_scenario(robot, r0, goal, None), samples=2).holds:
-            out.append(tuple(float(c) for c in goal))
+        goal = next(draws)
+        if goal is not None:
+            out.append(goal)
             if len(out) == count:
                 return tuple(out)
     raise ModelError(f"{robot}: only {len(out)} of {max_draws} random targets are reachable")
+
+
+def _reachable_draws(robot: str, r0: np.ndarray, rng: np.random.Generator, distance, model):
+    """Endless draws of a point target: the start tip ``r0`` plus a direction uniform on the
+    sphere times ``distance()`` (m); yields the target when :func:`check_path` holds for the
+    point-to-point task to it (on ``model``, the robot's built model), else None."""
+    while True:
+        u = rng.normal(size=3)
+        goal = r0 + distance() * u / np.linalg.norm(u)
+        ok = check_path(_point_scenario(robot, r0, goal, None), samples=2, model=model).holds
+        yield tuple(float(c) for c in goal) if ok else None
+
+
+@functools.cache
+def start_error_targets(robot: str, distances: tuple[float, ...], seed: int = 0,
+                        max_draws: int = 200) -> tuple[tuple[float, float, float], ...]:
+    """One seeded random point target at each distance of ``distances`` (m) from the start tip
+    of ``robot``: the draws of :func:`point_targets` (direction uniform on the sphere, kept
+    when :func:`check_path` holds) with the distance given instead of drawn, so that the
+    initial error e(0) of the point-to-point task takes exactly these values.
+
+    Raises
+    ------
+    ModelError
+        If no direction of ``max_draws`` draws is reachable at one of the distances.
+    """
+    bad = [d for d in distances if not (math.isfinite(d) and d > 0)]
+    if bad:
+        raise ValueError(f"distances {bad}; expected finite distances > 0 m")
+    model = registry.build_robot(robot)
+    r0 = _start_tip(robot, model)
+    rng = np.random.default_rng(seed)
+    out = []
+    for d in distances:
+        draws = _reachable_draws(robot, r0, rng, lambda d=d: d, model)
+        goal = next((g for g, _ in zip(draws, range(max_draws)) if g is not None), None)
+        if goal is None:
+            raise ModelError(f"{robot}: no reachable target {d:g} m from the start tip in "
+                             f"{max_draws} draws")
+        out.append(goal)
+    return tuple(out)
 
 
 #: robustness tests (Sec. IV-B-4): control at 10 Hz, t_c = 5 s. One solve of the rod costs
@@ -525,6 +578,10 @@ _BUILDERS: dict[str, Callable[[], Scenario]] = {
     "ctr_circle": _ctr_circle,
     "ctr_point": lambda: point_scenario("ctr"),
     "cdr_point": lambda: point_scenario("cdr"),
+    "ctr_point_oznd": lambda: point_scenario("ctr", method="oznd"),
+    "ctr_point_akf": lambda: point_scenario("ctr", method="akf"),
+    "cdr_point_oznd": lambda: point_scenario("cdr", method="oznd"),
+    "cdr_point_akf": lambda: point_scenario("cdr", method="akf"),
     "cdr_load": _cdr_load,
     "cdr_push": _cdr_push,
     "pcr_lissajous": _pcr_lissajous,
@@ -748,7 +805,8 @@ class PathCheck:
     detail: str
 
 
-def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> PathCheck:
+def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1,
+               model=None) -> PathCheck:
     """Check that the reference path of ``sc`` lies in the robot's reachable workspace.
 
     Independently of the controller under test: the exact kinematics and Jacobian (CasADi AD)
@@ -758,11 +816,13 @@ def check_path(sc: Scenario, samples: int = 400, min_sigma: float = 0.1) -> Path
     resolution as the pseudo-inverse laws, so the configurations found are the ones the
     controllers head for. The check holds when every point is solved to
     1e-9 m inside the actuator limits (and the CTR's translation constraints) with the
-    Jacobian's smallest singular value at least ``min_sigma``.
+    Jacobian's smallest singular value at least ``min_sigma``. ``model``: the robot's model
+    (:func:`~ptczd_cosim.plants.registry.build_robot` of ``sc.robot``) when the caller has
+    built it already (building the CDR's motor loops takes about a second).
     """
     from .blocks.reference import build_reference
 
-    model = registry.build_robot(sc.robot)
+    model = registry.build_robot(sc.robot) if model is None else model
     ref = build_reference()
     over = {k.split(".", 1)[1]: v for k, v in sc.parameters.items() if k.startswith("reference.")}
     pr = ref.parameter_vector(over)
