@@ -13,6 +13,9 @@
   plus one noise-free and one noisy single run of each for the figures;
 * the sweep of t_c in {0.5, 1, 2, 5} s on the CDR Lissajous task;
 * the noise Monte Carlo (:mod:`ptczd_cosim.montecarlo`, 200 seeds per sweep);
+* every method at equal speed and convergence against the initial error
+  (:mod:`ptczd_cosim.equal_time`: ``pareto.csv``, ``table1_equal_time.csv``,
+  ``predefined_time.csv``);
 * the generality of point-to-point motion with the estimator on: :data:`POINT_COUNT` seeded
   random targets 15-30 mm from the start tip on each of the CTR and the CDR (``ctr_point``,
   ``cdr_point`` with the target overridden; reachability checked by
@@ -34,7 +37,6 @@ its recorded signals (for figures) in ``DIR/runs/<key>.npz``
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -45,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_write
+from ._io import atomic_write, write_csv
 from ._version import __version__
 from .ssp import ScenarioInfo
 from .study import (
@@ -249,13 +251,7 @@ def _fmt(v: float) -> str:
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
-    def write(tmp: str) -> None:
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            w.writerows(rows)
-
-    atomic_write(path, write, ".csv")
+    write_csv(path, header, rows)
 
 
 #: Table I of Tan, Yu and Huang (steady-state tracking error of the CDR task), m
@@ -350,6 +346,10 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         _write_csv(out / "montecarlo.csv", list(table[0]),
                    [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
                     for row in table])
+    from .equal_time import run_equal_time
+
+    equal = run_equal_time(out, models_dir, fmu_dir, t1_spec, table1, stop_time=stop_time,
+                           workers=workers, progress=progress, figures=figures)
     total = time.perf_counter() - t_start
     figs: dict[str, list[str]] = {}
     if figures:
@@ -362,7 +362,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         if mc_rows:
             figs["montecarlo"] = plotting.monte_carlo_figure(out, mc_rows)
     _write_report(out, outcomes, table1, conv, figs, (wall, total), models_dir, fmu_dir,
-                  mc_rows, workers, points)
+                  mc_rows, workers, points, equal.report_lines(table1, PAPER_TABLE1))
     return outcomes
 
 
@@ -462,7 +462,8 @@ def robots_table_lines(outcomes, models_dir: Path) -> list[str]:
 
 
 def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Path,
-                  fmu_dir: Path, mc_rows=(), workers: int = 1, points=()) -> None:
+                  fmu_dir: Path, mc_rows=(), workers: int = 1, points=(),
+                  equal_lines=()) -> None:
     import casadi
     import fmpy
 
@@ -484,6 +485,7 @@ def _write_report(out: Path, outcomes, table1, conv, figs, walls, models_dir: Pa
              f"{table1.seconds:.1f} s, the Monte Carlo {sum(r.seconds for r in mc_rows):.1f} s; "
              f"runs done by earlier calls are reused and count 0 here).", ""]
     lines += _table1_lines(table1)
+    lines += list(equal_lines)
     failed = [o for o in outcomes if o.status != "completed"]
     if mc_rows:
         lines += _monte_carlo_lines(mc_rows)

@@ -14,7 +14,8 @@ from .metrics import error_norm, jacobian_error
 if TYPE_CHECKING:  # pragma: no cover
     from .results import SimulationResult
 
-__all__ = ["plot_result", "paper_figures", "monte_carlo_figure", "table1_figures"]
+__all__ = ["plot_result", "paper_figures", "monte_carlo_figure", "table1_figures",
+           "equal_time_figures"]
 
 
 def plot_result(
@@ -360,3 +361,58 @@ def table1_figures(out, table1) -> list[str]:
         ax.tick_params(axis="x", labelsize=7)
     fig.tight_layout()
     return files + _save(fig, f"{out}/figures", "table1-boxplots")
+
+
+def equal_time_figures(out, result) -> list[str]:
+    """The figures of :func:`ptczd_cosim.equal_time.run_equal_time`: each method's
+    speed-accuracy front (median steady-state e_RMSE under noise against the noise-free
+    t_conv, bars from the first to the third quartile, the equal-time rows marked) and the
+    convergence times of the point-to-point runs against the initial error (one panel per
+    robot and band, t_c dashed)."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    methods = list(dict.fromkeys(p.method for p in result.front))
+    for m in methods:
+        pts = sorted((p for p in result.front if p.method == m), key=lambda p: p.t_conv)
+        t = np.array([p.t_conv for p in pts])
+        q = np.array([np.nanpercentile(np.asarray(p.e_rmse, float), [25, 50, 75])
+                      for p in pts])
+        ax.errorbar(t, q[:, 1], yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]], marker="o",
+                    capsize=3, label=f"{m} ({pts[0].gain.split('.')[-1]} "
+                    f"{pts[0].value:g}..{pts[-1].value:g})")
+    for r in result.table:
+        ax.plot(r.t_conv, r.stats["e_rmse_median_m"], "k*", ms=9)
+    if result.table:
+        ax.plot([], [], "k*", ms=9, label="Table I at equal t_conv")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("noise-free t_conv (s)")
+    ax.set_ylabel("steady-state e_RMSE under noise (m)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files = _save(fig, f"{out}/figures", "equal-time-front")
+    robots = list(dict.fromkeys(r.robot for r in result.predefined))
+    if not robots:
+        return files
+    fig, axes = plt.subplots(2, len(robots), figsize=(5.0 * len(robots), 6.0), squeeze=False,
+                             sharex=True)
+    for j, robot in enumerate(robots):
+        for i, (attr, band) in enumerate((("t_conv_rel", "1e-3 e(0)"), ("t_conv_abs", "10 um"))):
+            ax = axes[i][j]
+            for m in dict.fromkeys(r.method for r in result.predefined):
+                runs = sorted((r for r in result.predefined if r.robot == robot
+                               and r.method == m), key=lambda r: r.e0)
+                ax.plot([r.e0 for r in runs], [getattr(r, attr) for r in runs], "o-", ms=3,
+                        label=m)
+            t_c = result.predefined[0].t_c
+            ax.axhline(t_c, color="k", ls="--", lw=1, label=f"t_c = {t_c:g} s")
+            ax.set_xscale("log")
+            ax.set_title(f"{robot.upper()}: t_conv to {band}", fontsize=9)
+            ax.set_ylabel("t_conv (s)")
+            if i == 1:
+                ax.set_xlabel("initial error e(0) (m)")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    return files + _save(fig, f"{out}/figures", "predefined-time")

@@ -31,7 +31,7 @@ import numpy as np
 
 __all__ = ["Table1Spec", "MethodSpec", "load_table1", "select_best", "statistics",
            "run_table1", "Table1Result", "NOISES", "REFERENCE_METHOD", "replace_seeds",
-           "SEED_RANGE"]
+           "SEED_RANGE", "seed_sweep", "noise_overrides"]
 
 #: the noise cases of Table I
 NOISES = ("free", "noisy")
@@ -177,13 +177,39 @@ def _draw(count: int, seed: int) -> list[float]:
         np.random.default_rng(seed), count)]
 
 
+def noise_overrides() -> dict[str, float]:
+    """The Table I noise (:func:`~ptczd_cosim.scenarios.noise_parameters`) without its seed,
+    which the sweeps draw."""
+    from .scenarios import noise_parameters
+
+    return {k: v for k, v in noise_parameters().items() if k != "sensor.seed"}
+
+
+def seed_sweep(method: MethodSpec, noisy: bool, grid, fixed, seeds: tuple[int, int],
+               models: Path, fmu_dir, stop_time: float | None, name: str,
+               t_conv: str | float | None = None, cases=()):
+    """The sweep spec of ``method`` over ``grid`` (and ``cases``) with ``fixed`` on top of the
+    method's own overrides: noise-polluted over ``seeds`` = (count, seed of the draw) of noise
+    seeds (the same draws for every method and grid point), or once noise-free; metrics only;
+    ``t_conv``: the start of the steady state (:class:`~ptczd_cosim.sweep.SweepSpec`; None:
+    the scenario's t_c)."""
+    from .sweep import Sample, SweepSpec
+
+    return SweepSpec(
+        scenario=method.system, grid=grid, cases=cases,
+        random={"sensor.seed": Sample("integers", *SEED_RANGE)} if noisy else {},
+        samples=seeds[0] if noisy else 0, seed=seeds[1] if noisy else 0,
+        fixed={**method.fixed, **(noise_overrides() if noisy else {}), **fixed},
+        output="metrics", t_conv=t_conv, models_dir=models, fmu_dir=fmu_dir,
+        stop_time=stop_time, name=name)
+
+
 def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None = None,
                spec: Table1Spec | None = None, stop_time: float | None = None,
                workers: int = 2, progress: bool = False) -> Table1Result:
     """Tune, select and report every method of ``spec`` (default ``models/table1.toml``) in
     both noise cases; the sweeps go to ``out/tuning/`` and ``out/table1/``."""
-    from .scenarios import noise_parameters
-    from .sweep import Sample, SweepSpec, run_sweep
+    from .sweep import run_sweep
 
     out, models = Path(out), Path(models)
     spec = load_table1(models / "table1.toml") if spec is None else spec
@@ -191,18 +217,12 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
     both = sorted(set(calib) & set(reported))
     if both:
         raise ValueError(f"table1: calibration and reported seeds overlap: {both}")
-    noise = {k: v for k, v in noise_parameters().items() if k != "sensor.seed"}
     tuning_rows, best, rows, per_seed = [], {}, [], {}
     seconds = 0.0
 
     def sweep(method: MethodSpec, noisy: bool, grid, fixed, seeds, folder):
-        sp = SweepSpec(
-            scenario=method.system, grid=grid,
-            random={"sensor.seed": Sample("integers", *SEED_RANGE)} if noisy else {},
-            samples=seeds[0] if noisy else 0, seed=seeds[1] if noisy else 0,
-            fixed={**method.fixed, **(noise if noisy else {}), **fixed}, output="metrics",
-            t_conv=None, models_dir=models, fmu_dir=fmu_dir, stop_time=stop_time,
-            name=f"Table I {method.name} {'noisy' if noisy else 'free'}")
+        sp = seed_sweep(method, noisy, grid, fixed, seeds, models, fmu_dir, stop_time,
+                        f"Table I {method.name} {'noisy' if noisy else 'free'}")
         folder.mkdir(parents=True, exist_ok=True)
         res = run_sweep(sp, folder, workers=workers, progress=progress)
         nonlocal seconds

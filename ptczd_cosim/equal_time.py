@@ -1,0 +1,621 @@
+"""Every method at equal speed, and convergence against the initial error.
+
+Table I ranks methods whose IK gains make them converge at different speeds, and a faster
+method has a lower noise floor here. This module compares them at equal speed and tests the
+property that names our method (Theorem 1: convergence "in predefined time t_c" from any
+initial error), on the compiled fast path through the sweeps of :mod:`ptczd_cosim.sweep` (one
+cluster for all of them, metrics only). Every method keeps the gains other than its IK speed
+that Table I tuned for it (:func:`ptczd_cosim.table1.run_table1`) in each noise case: the
+noise-free runs (t_conv) take its noise-free choice, the noise-polluted ones its noisy choice
+(the AKF's measurement variance is 1e-12 m^2 noise-free and 2e-8 m^2 under noise; with the
+latter and no noise its filter keeps a tracking error above the 1e-3 e(0) band).
+
+1. **Speed-accuracy fronts** (:data:`FRONT_VALUES`): each method's IK speed (ours t_c, OZND
+   gamma_c, AKF ``gain``) over 6 values spanning a decade; per value the noise-free measured
+   t_conv and, over Table I's reported noise seeds, the steady-state e_RMSE and e_max, the
+   steady state being task time >= :data:`FRONT_STEADY_FROM` for every point (after the
+   slowest point's t_conv, so that no transient enters), runs :data:`FRONT_TASK_END` long.
+2. **Table I at equal convergence time**: each baseline's IK gain found by :func:`match_gain`
+   (bisection in log gain on the noise-free Table I run) so that its t_conv is within
+   :data:`MATCH_TOL` of ours; then the same reported seeds, Table I's steady state and
+   statistics (:func:`~ptczd_cosim.table1.statistics`, paired Wilcoxon test against ours,
+   whose runs are Table I's own).
+3. **Convergence against the initial error**: the CDR and CTR point-to-point tasks
+   (``cdr_point``, ``ctr_point`` and their ``_oznd`` / ``_akf`` systems) to targets at the
+   distances :data:`START_ERRORS` (2e-4 to 3e-2 m, inside the workspace:
+   :func:`~ptczd_cosim.scenarios.start_error_targets`), every method at its gains of item 2
+   (ours t_c = Table I's 1 s), t_conv measured to 1e-3 e(0) and to 10 um
+   (:data:`~ptczd_cosim.metrics.CONVERGED_ABS`). The excitation at rest is off here: its tip
+   amplitude is ``excite e(0)``, 15 um at 30 mm, which would hide the absolute band.
+
+:func:`run_equal_time` runs them into ``DIR/equal_time/`` and writes ``DIR/pareto.csv``,
+``DIR/table1_equal_time.csv``, ``DIR/predefined_time.csv`` and the figures;
+:meth:`EqualTimeResult.report_lines` is the paper report's section.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+
+__all__ = ["METHODS", "IK_GAIN", "FRONT_VALUES", "FRONT_STEADY_FROM", "FRONT_TASK_END",
+           "MATCH_TOL", "MATCH_AIM", "START_ERRORS", "START_ERROR_SEEDS", "POINT_TASK_END",
+           "PARETO_COLUMNS", "EQUAL_TIME_COLUMNS", "PREDEFINED_COLUMNS", "match_gain",
+           "FrontPoint", "EqualTimeRow", "StartErrorRun", "EqualTimeResult", "run_equal_time",
+           "write_tables"]
+
+#: the methods compared (names of ``models/table1.toml``)
+METHODS = ("ours", "oznd", "akf")
+#: each method's IK speed: ours t_c (s, eq. 20 with eq. 9), OZND gamma_c (1/s), AKF K_c (1/s)
+IK_GAIN = {"ours": "controller.t_conv", "oznd": "controller.gamma_c", "akf": "controller.gain"}
+#: the front's values of each IK speed: 6 per method, a decade each
+FRONT_VALUES: Mapping[str, tuple[float, ...]] = {
+    "ours": (0.4, 0.63, 1.0, 1.6, 2.5, 4.0),
+    "oznd": (4.0, 6.3, 10.0, 16.0, 25.0, 40.0),
+    "akf": (4.0, 6.3, 10.0, 16.0, 25.0, 40.0),
+}
+#: start of the front's steady state, task time (s): after the slowest point's t_conv
+#: (ours at t_c = 4 s: 2.8 s; OZND and AKF at 4 1/s: about 1.7 and 1.8 s)
+FRONT_STEADY_FROM = 3.0
+#: task time at which the front's runs end, s (a 3 s window of the 10 s Lissajous period)
+FRONT_TASK_END = 6.0
+#: the equal-time condition: |t_conv / t_conv(ours) - 1| <= MATCH_TOL
+MATCH_TOL = 0.02
+#: where the bisection stops (half the tolerance: the matched gain keeps a margin)
+MATCH_AIM = 0.01
+#: initial errors of the point-to-point runs, m: 20 log-spaced values over 2.2 decades (the
+#: measured e(0), after probing, differs from the distance by up to 4 % at 0.2 mm)
+START_ERRORS = tuple(float(d) for d in np.geomspace(2e-4, 3e-2, 20))
+#: seed of each robot's target directions (:func:`~ptczd_cosim.scenarios.start_error_targets`)
+START_ERROR_SEEDS = {"cdr": 3, "ctr": 4}
+#: task time at which the point-to-point runs end, s (three times Table I's t_c)
+POINT_TASK_END = 3.0
+
+PARETO_COLUMNS = ("method", "gain", "value", "t_conv_s", "n_seeds", "e_rmse_median_m",
+                  "e_rmse_iqr_m", "e_max_median_m")
+EQUAL_TIME_COLUMNS = ("method", "gains", "t_conv_s", "n_runs", "e_rmse_m", "e_max_m",
+                      "e_rmse_median_m", "wilcoxon_p")
+PREDEFINED_COLUMNS = ("robot", "method", "e0_m", "t_c_s", "t_conv_rel_s", "t_conv_abs_s")
+
+
+def match_gain(measure: Callable[[Sequence[float]], Sequence[float]], target: float,
+               low: float, high: float, aim: float = MATCH_AIM, tol: float = MATCH_TOL,
+               probes: int = 2, rounds: int = 10) -> tuple[float, float, list[tuple]]:
+    """The gain whose convergence time is ``target`` (s), by bisection in log gain.
+
+    ``measure(gains)`` returns the measured t_conv (s) of each gain; t_conv falls as the gain
+    rises, and ``t(low) >= target >= t(high)`` (inf: not converged within the run, slower than
+    any finite time). Each round measures ``probes`` gains spaced
+    evenly in log between the bracket's ends (``probes = 1``: plain bisection; 2 use two
+    workers at once and shrink the bracket three times), keeps the sub-bracket that holds the
+    target and stops when a measured t_conv is within ``aim`` of it.
+
+    Returns
+    -------
+    gain, t_conv : float
+        The measured gain closest to the target and its t_conv (within ``tol``).
+    tried : list of (gain, t_conv)
+        Every measurement, in order.
+
+    Raises
+    ------
+    ModelError
+        A measurement that is NaN (a run that stopped), or no gain within ``tol`` after
+        ``rounds`` rounds.
+    """
+    if not (0 < low < high and math.isfinite(high)):
+        raise ValueError(f"bracket ({low}, {high}); expected 0 < low < high")
+    if not (math.isfinite(target) and target > 0):
+        raise ValueError(f"target = {target} s; expected a finite time > 0 s")
+    if not (isinstance(probes, int) and probes >= 1):
+        raise ValueError(f"probes = {probes!r}; expected an integer >= 1")
+    tried: list[tuple[float, float]] = []
+    for _ in range(rounds):
+        gains = [float(g) for g in np.geomspace(low, high, probes + 2)[1:-1]]
+        times = [float(t) for t in measure(gains)]
+        bad = [g for g, t in zip(gains, times, strict=True) if math.isnan(t)]
+        if bad:
+            raise ModelError(f"match_gain: no t_conv at gain {bad[0]:g} (the run stopped); "
+                             "expected a convergence time (inf: not within the run)")
+        tried += list(zip(gains, times, strict=True))
+        if min(abs(t / target - 1) for t in times) <= aim:
+            break
+        for g, t in zip(gains, times, strict=True):
+            if t > target:
+                low = g
+            elif high > g:
+                high = g
+                break
+    gain, t = min(tried, key=lambda p: abs(p[1] / target - 1))
+    if abs(t / target - 1) > tol:
+        raise ModelError(f"match_gain: closest t_conv {t:.4g} s (gain {gain:.4g}) after "
+                         f"{len(tried)} runs; expected within {tol:.0%} of {target:.4g} s")
+    return gain, t, tried
+
+
+@dataclass(frozen=True)
+class FrontPoint:
+    """One point of a method's speed-accuracy front (lengths m, times s)."""
+
+    method: str
+    gain: str
+    value: float
+    t_conv: float  #: noise-free measured t_conv
+    e_rmse: tuple[float, ...]  #: per reported seed (NaN: the run stopped)
+    e_max: tuple[float, ...]
+
+    def row(self) -> dict[str, object]:
+        r, m = np.asarray(self.e_rmse, float), np.asarray(self.e_max, float)
+        ok = np.isfinite(r) & np.isfinite(m)
+        nan = math.nan
+        q75, q25 = np.percentile(r[ok], [75, 25]) if ok.any() else (nan, nan)
+        return {"method": self.method, "gain": self.gain, "value": self.value,
+                "t_conv_s": self.t_conv, "n_seeds": int(ok.sum()),
+                "e_rmse_median_m": float(np.median(r[ok])) if ok.any() else nan,
+                "e_rmse_iqr_m": float(q75 - q25),
+                "e_max_median_m": float(np.median(m[ok])) if ok.any() else nan}
+
+
+@dataclass(frozen=True)
+class EqualTimeRow:
+    """One method in Table I at equal convergence time: its gains per noise case (``"free"``,
+    ``"noisy"``: Table I's choice with the IK speed matched), noise-free t_conv (s) and the
+    statistics of :func:`~ptczd_cosim.table1.statistics` over the reported seeds."""
+
+    method: str
+    gains: Mapping[str, Mapping[str, float]]
+    t_conv: float
+    stats: Mapping[str, float]
+    free_e_rmse: float = math.nan  #: the noise-free run's steady-state e_RMSE, m
+    free_e_max: float = math.nan  #: and its e_max, m
+    tried: tuple[tuple[float, float], ...] = ()  #: the bisection's (gain, t_conv)
+
+
+@dataclass(frozen=True)
+class StartErrorRun:
+    """One point-to-point run from the initial error ``e0`` (m): its t_conv to 1e-3 e(0) and
+    to 10 um (s; inf: not within the run), against the predefined time ``t_c`` (s)."""
+
+    robot: str
+    method: str
+    distance: float
+    e0: float
+    t_c: float
+    t_conv_rel: float
+    t_conv_abs: float
+    status: str
+
+
+@dataclass(frozen=True)
+class EqualTimeResult:
+    """Everything the three studies measured (see the module docstring)."""
+
+    front: tuple[FrontPoint, ...]
+    table: tuple[EqualTimeRow, ...]
+    predefined: tuple[StartErrorRun, ...]
+    steady_from: float  #: the front's start of the steady state, task time (s)
+    t_c: float  #: Table I's predefined time, ours' t_c in items 2 and 3 (s)
+    wall_seconds: float  #: this study's wall time (s)
+    run_seconds: float  #: its runs' own times, summed (s)
+    figures: tuple[str, ...] = ()
+
+    def report_lines(self, table1=None, paper_table1=None) -> list[str]:
+        """The paper report's section: the three tables and the verdicts, claim by claim,
+        beside Table I's tuned rows (``table1``: its result) and the paper's (``paper_table1``:
+        (method, noise) -> (e_RMSE, e_max), m)."""
+        return _report_lines(self, table1, paper_table1 or {})
+
+
+class _Runner:
+    """The sweeps of this study: one client, folders under ``out/equal_time/``, run times
+    summed."""
+
+    def __init__(self, out: Path, models: Path, fmu_dir, client, workers: int,
+                 progress: bool) -> None:
+        self.out, self.models, self.fmu_dir = out / "equal_time", models, fmu_dir
+        self.client, self.workers, self.progress = client, workers, progress
+        self.seconds = 0.0
+
+    def __call__(self, method, folder: str, noisy: bool, seeds, stop_time, t_conv,
+                 grid=None, fixed=None, cases=()):
+        from .sweep import run_sweep
+        from .table1 import seed_sweep
+
+        spec = seed_sweep(method, noisy, grid or {}, fixed or {}, seeds, self.models,
+                          self.fmu_dir, stop_time, f"equal time: {folder}", t_conv, cases)
+        path = self.out / folder
+        path.mkdir(parents=True, exist_ok=True)
+        res = run_sweep(spec, path, workers=self.workers, client=self.client,
+                        progress=self.progress)
+        self.seconds += sum(float(r.get("seconds") or 0.0) for r in res.records if r)
+        return res
+
+
+def _tuned(table1, method: str, noise: str) -> dict[str, float]:
+    """The gains Table I chose for ``method`` in the noise case ``noise``, without its IK
+    speed."""
+    return {k: v for k, v in table1.best[(method, noise)].items() if k != IK_GAIN[method]}
+
+
+def _front_cases(method: str, values, tuned: Mapping[str, float]):
+    """The front's runs of ``method``: one case per IK speed in ``values``, and the fixed
+    gains. Ours' estimator speed is Table I's, raised to the paper's lower bound
+    ``nu_s >= 1/t_c`` (Sec. III-D; the controller refuses a smaller one) at short t_c."""
+    gain = IK_GAIN[method]
+    if method != "ours":
+        return tuple({gain: float(v)} for v in values), dict(tuned)
+    nu_s = tuned.get("controller.nu_s", 1.0)
+    fixed = {k: v for k, v in tuned.items() if k != "controller.nu_s"}
+    return tuple({gain: float(v), "controller.nu_s": max(nu_s, 1.0 / v)} for v in values), fixed
+
+
+def _bracket(points: Sequence[FrontPoint], target: float) -> tuple[float, float]:
+    """Adjacent front values whose noise-free t_conv straddle ``target`` (gain rising)."""
+    pts = sorted(points, key=lambda p: p.value)
+    for a, b in zip(pts, pts[1:]):
+        if a.t_conv >= target >= b.t_conv:
+            return a.value, b.value
+    raise ModelError(f"{pts[0].method}: the front's t_conv {[p.t_conv for p in pts]} s do not "
+                     f"straddle ours {target:.4g} s; widen FRONT_VALUES")
+
+
+def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *,
+                   front_values: Mapping[str, Sequence[float]] = FRONT_VALUES,
+                   start_errors: Sequence[float] = START_ERRORS,
+                   stop_time: float | None = None, workers: int = 2, progress: bool = False,
+                   figures: bool = True) -> EqualTimeResult:
+    """Run the three studies (module docstring) into ``out/equal_time/`` and write their
+    tables (:func:`write_tables`) and, with ``figures``, figures into ``out/figures/``.
+
+    Parameters
+    ----------
+    out, models, fmu_dir : path-like
+        The paper's output folder, scenario files and FMUs.
+    spec : Table1Spec
+        Table I's methods and seed sets (the reported seeds are used).
+    table1 : Table1Result
+        Table I's outcome: the tuned gains and our per-seed errors under noise.
+    front_values, start_errors : optional
+        The front's IK speeds per method and the initial errors (m) (tests use fewer).
+    stop_time : float, optional
+        End every run there instead (s; short tests); the front's steady state then starts
+        halfway through its task time if that is earlier than :data:`FRONT_STEADY_FROM`.
+    workers : int
+        Processes of the one Dask cluster (0: this process).
+    """
+    from .scenarios import start_error_targets
+    from .ssp import ScenarioInfo
+    from .sweep.cluster import cluster_client
+    from .table1 import REFERENCE_METHOD, statistics
+
+    t_start = time.perf_counter()
+    out, models = Path(out), Path(models)
+    methods = {m: spec.method(m) for m in METHODS}
+    lissajous = ScenarioInfo.from_ssd(models / f"{methods['ours'].system}.ssd")
+    t_c = lissajous.t_conv  # Table I's predefined time, s
+    front_stop = lissajous.t_control + FRONT_TASK_END
+    if stop_time is not None:
+        front_stop = min(front_stop, stop_time)
+    steady = min(FRONT_STEADY_FROM, (front_stop - lissajous.t_control) / 2)
+    with contextlib.ExitStack() as stack:
+        client = (stack.enter_context(cluster_client(workers, None)) if workers > 0 else None)
+        run = _Runner(out, models, fmu_dir, client, workers, progress)
+        # 1. fronts
+        front: list[FrontPoint] = []
+        for name in METHODS:
+            m, gain = methods[name], IK_GAIN[name]
+            res = {}
+            for noise in ("free", "noisy"):
+                cases, fixed = _front_cases(name, front_values[name],
+                                            _tuned(table1, name, noise))
+                res[noise] = run(m, f"front/{name}-{noise}", noise == "noisy", spec.reported,
+                                 front_stop, steady, fixed=fixed, cases=cases)
+            free, noisy = res["free"], res["noisy"]
+            n = spec.reported[0]
+            r, e = noisy.metric("e_rmse"), noisy.metric("e_max")
+            for i, v in enumerate(front_values[name]):
+                front.append(FrontPoint(name, gain, float(v), float(free.metric("t_conv")[i]),
+                                        tuple(r[i * n:(i + 1) * n]),
+                                        tuple(e[i * n:(i + 1) * n])))
+        # 2. Table I at equal convergence time
+        ours_gains = {noise: {**methods["ours"].fixed, **table1.best[(REFERENCE_METHOD, noise)]}
+                      for noise in ("free", "noisy")}
+        ours_free = run(methods["ours"], "match/ours", False, spec.reported, stop_time, None,
+                        fixed=table1.best[(REFERENCE_METHOD, "free")])
+        target = float(ours_free.metric("t_conv")[0])
+        ref_r, ref_m = table1.per_seed[(REFERENCE_METHOD, "noisy")]
+        table = [EqualTimeRow("ours", ours_gains, target, statistics(ref_r, ref_m),
+                              float(ours_free.metric("e_rmse")[0]),
+                              float(ours_free.metric("e_max")[0]))]
+        # noise-free gains of every method for the point-to-point runs (ours: Table I's t_c)
+        matched: dict[str, dict[str, float]] = {
+            "ours": {**ours_gains["free"], IK_GAIN["ours"]: t_c}}
+        for name in METHODS[1:]:
+            m, gain = methods[name], IK_GAIN[name]
+            rounds = iter(range(1000))
+            seen: dict[float, tuple[float, float]] = {}  # gain -> noise-free (e_RMSE, e_max)
+
+            def measure(gains, m=m, name=name, gain=gain, rounds=rounds, seen=seen):
+                res = run(m, f"match/{name}-{next(rounds)}", False, spec.reported, stop_time,
+                          None, {gain: tuple(gains)}, _tuned(table1, name, "free"))
+                for g, r, e in zip(gains, res.metric("e_rmse"), res.metric("e_max"),
+                                   strict=True):
+                    seen[g] = (float(r), float(e))
+                return res.metric("t_conv")
+
+            lo, hi = _bracket([p for p in front if p.method == name], target)
+            g, t, tried = match_gain(measure, target, lo, hi, probes=max(1, workers))
+            gains = {noise: {**_tuned(table1, name, noise), gain: g}
+                     for noise in ("free", "noisy")}
+            rep = run(m, f"table1/{name}", True, spec.reported, stop_time, None,
+                      fixed=gains["noisy"])
+            st = statistics(rep.metric("e_rmse"), rep.metric("e_max"), ref_r)
+            table.append(EqualTimeRow(name, {k: {**m.fixed, **v} for k, v in gains.items()},
+                                      t, st, *seen[g], tuple(tried)))
+            matched[name] = gains["free"]
+        # 3. convergence against the initial error
+        predefined: list[StartErrorRun] = []
+        for robot, seed in START_ERROR_SEEDS.items():
+            targets = start_error_targets(robot, tuple(float(d) for d in start_errors), seed)
+            cases = tuple({f"reference.center[{i + 1}]": c for i, c in enumerate(tg)}
+                          for tg in targets)
+            for name in METHODS:
+                system = f"{robot}_point" + ("" if name == "ours" else f"_{name}")
+                point = ScenarioInfo.from_ssd(models / f"{system}.ssd")
+                stop = point.t_control + POINT_TASK_END
+                stop = stop if stop_time is None else min(stop, stop_time)
+                m = dataclasses.replace(methods[name], system=system, grid={})
+                res = run(m, f"predefined/{system}", False, spec.reported, stop,
+                          min(t_c, (stop - point.t_control) / 2),
+                          fixed={**matched[name], "controller.excite": 0.0}, cases=cases)
+                for d, rec, e0, rel, ab in zip(start_errors, res.records, res.metric("e0"),
+                                               res.metric("t_conv"), res.metric("t_conv_abs"),
+                                               strict=True):
+                    predefined.append(StartErrorRun(robot, name, float(d), float(e0), t_c,
+                                                    float(rel), float(ab),
+                                                    rec["status"] if rec else "not run"))
+        seconds = run.seconds
+    result = EqualTimeResult(tuple(front), tuple(table), tuple(predefined), steady, t_c,
+                             time.perf_counter() - t_start, seconds)
+    write_tables(out, result)
+    if figures:
+        from . import plotting
+
+        files = plotting.equal_time_figures(out, result)
+        result = dataclasses.replace(result, wall_seconds=time.perf_counter() - t_start,
+                                     figures=tuple(files))
+    return result
+
+
+def _num(v) -> object:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.6e}"
+    return v
+
+
+def write_tables(out: str | Path, result: EqualTimeResult) -> list[Path]:
+    """``pareto.csv``, ``table1_equal_time.csv`` and ``predefined_time.csv`` in ``out``
+    (columns :data:`PARETO_COLUMNS`, :data:`EQUAL_TIME_COLUMNS`, :data:`PREDEFINED_COLUMNS`)."""
+    from ._io import write_csv
+
+    out = Path(out)
+    paths = [out / "pareto.csv", out / "table1_equal_time.csv", out / "predefined_time.csv"]
+    write_csv(paths[0], PARETO_COLUMNS,
+              [[_num(p.row()[c]) for c in PARETO_COLUMNS] for p in result.front])
+    rows = []
+    for r in result.table:
+        vals = {"method": r.method,
+                "gains": json.dumps({k: dict(v) for k, v in r.gains.items()}, sort_keys=True),
+                "t_conv_s": r.t_conv, **r.stats}
+        rows.append([_num(vals[c]) for c in EQUAL_TIME_COLUMNS])
+    write_csv(paths[1], EQUAL_TIME_COLUMNS, rows)
+    write_csv(paths[2], PREDEFINED_COLUMNS,
+              [[p.robot, p.method, _num(p.e0), _num(p.t_c), _num(p.t_conv_rel),
+                _num(p.t_conv_abs)] for p in result.predefined])
+    return paths
+
+
+# ------------------------------------------------------------------------------ report
+def _fmt(v: float) -> str:
+    return "n/a" if not math.isfinite(v) else f"{v:.2e}"
+
+
+def _at_speed(points: Sequence[FrontPoint], t: float) -> float:
+    """A front's median e_RMSE at the noise-free t_conv ``t`` (s), interpolated linearly in
+    log e_RMSE against log t_conv between its two neighbouring points; NaN outside the front."""
+    pts = sorted((p.t_conv, p.row()["e_rmse_median_m"]) for p in points
+                 if math.isfinite(p.t_conv) and math.isfinite(p.row()["e_rmse_median_m"]))
+    if len(pts) < 2 or not pts[0][0] <= t <= pts[-1][0]:
+        return math.nan
+    ts, es = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.exp(np.interp(math.log(t), ts, es)))
+
+
+def _slope(runs: Sequence[StartErrorRun], attr: str) -> float:
+    """Least-squares slope of a t_conv (s) against log10 e(0): seconds per decade."""
+    x = np.log10([r.e0 for r in runs])
+    y = np.array([getattr(r, attr) for r in runs], float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else math.nan
+
+
+def _report_lines(res: EqualTimeResult, table1, paper_table1) -> list[str]:
+    lines = ["", "## Every method at equal speed; convergence against the initial error", "",
+             f"Wall time of this section {res.wall_seconds:.1f} s ({res.run_seconds:.1f} s of "
+             "its runs' own times summed, as recorded: a run reused from an earlier call counts "
+             "its original time). "
+             "Every method keeps the gains other than its IK speed that Table I chose for it, "
+             "noise-free in the noise-free runs (t_conv), noisy in the noisy ones "
+             "(`ptczd_cosim/equal_time.py`; every run in `equal_time/`).", "",
+             "### Speed-accuracy fronts (`pareto.csv`, `figures/equal-time-front.png`)", "",
+             "The CDR Lissajous task with each method's IK speed swept (ours t_c, OZND gamma_c, "
+             "AKF K_c). t_conv: the noise-free run's first time after which ||e|| stays below "
+             "1e-3 ||e(0)||. e_RMSE, e_max: the Table I noise over Table I's reported seeds, "
+             f"steady state task time {res.steady_from:g} s to the end of the run (the same "
+             "window for every point, after the slowest point's t_conv).", "",
+             "| method | IK speed | t_conv (s) | seeds | e_RMSE median (IQR) (m) | e_max median (m) |",
+             "|---|---|---|---|---|---|"]
+    for p in res.front:
+        r = p.row()
+        lines.append(f"| {p.method} | {p.gain.split('.')[-1]} = {p.value:g} | {p.t_conv:.3f} | "
+                     f"{r['n_seeds']} | {_fmt(r['e_rmse_median_m'])} ({_fmt(r['e_rmse_iqr_m'])})"
+                     f" | {_fmt(r['e_max_median_m'])} |")
+    late = [p for p in res.front if not p.t_conv <= res.steady_from]
+    if late:
+        lines += ["", "Points whose noise-free t_conv is not before the steady state (their "
+                  "e_RMSE holds a transient): " + ", ".join(
+                      f"{p.method} {p.gain.split('.')[-1]} = {p.value:g} ({p.t_conv:.2f} s)"
+                      for p in late) + "."]
+    over = [p for p in res.front if p.method == "ours" and not p.t_conv <= p.value]
+    if over:
+        lines += ["", "Ours' points whose noise-free t_conv exceeds their t_c (the predefined time "
+                  "not met on the Lissajous task, e(0) = 36 mm): " + ", ".join(
+                      f"t_c = {p.value:g} s: {p.t_conv:.3f} s" for p in over) + "."]
+    tuned = ({r["method"]: r for r in table1.rows if r["noise"] == "noisy"}
+             if table1 is not None else {})
+    ours = res.table[0]
+    lines += ["", "### Table I at equal convergence time (`table1_equal_time.csv`)", "",
+              f"Ours as Table I runs it (t_c = {res.t_c:g} s, its tuned gains); each "
+              "baseline's IK gain "
+              "found by bisection in log gain on the noise-free Table I run (`equal_time/match/`)"
+              f" until its t_conv is within {MATCH_AIM:.0%} of ours (required: "
+              f"{MATCH_TOL:.0%}); then the same reported seeds and Table I's steady state "
+              "(task time >= 1 s). p: two-sided paired Wilcoxon signed-rank test of the per-seed "
+              "e_RMSE against ours.", "",
+              "| method | gains | t_conv (s) | t_conv / ours | runs | e_RMSE mean (median) (m) | "
+              "e_max mean (m) | p vs ours | noise-free e_RMSE / e_max (m) | Table I (tuned, "
+              "unequal speed) e_RMSE / noisy gains | paper's Table I e_RMSE, noisy (m) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res.table:
+        st = r.stats
+        g = "; ".join(f"{noise}: " + ", ".join(f"{k.split('.')[-1]} = {v:.4g}"
+                                                for k, v in sorted(r.gains[noise].items()))
+                      for noise in ("free", "noisy"))
+        tr = tuned.get(r.method)
+        tuned_txt = "" if tr is None else (
+            f"{_fmt(tr['e_rmse_m'])} / " + ", ".join(
+                f"{k.split('.')[-1]} = {v:g}" for k, v in sorted(tr["gains"].items())))
+        paper = paper_table1.get((r.method, "noisy"), (math.nan, math.nan))[0]
+        p = "" if math.isnan(st["wilcoxon_p"]) else f"{st['wilcoxon_p']:.2g}"
+        lines.append(f"| {r.method} | {g} | {r.t_conv:.3f} | {r.t_conv / ours.t_conv:.4f} | "
+                     f"{st['n_runs']} ({st['n_failed']} failed) | {_fmt(st['e_rmse_m'])} "
+                     f"({_fmt(st['e_rmse_median_m'])}) | {_fmt(st['e_max_m'])} | {p} | "
+                     f"{_fmt(r.free_e_rmse)} / {_fmt(r.free_e_max)} | {tuned_txt} | "
+                     f"{_fmt(paper)} |")
+    lines += ["", "### Convergence against the initial error (`predefined_time.csv`, "
+              "`figures/predefined-time.png`)", "",
+              f"The point-to-point tasks from {len({r.distance for r in res.predefined})} "
+              "start errors per robot (log-spaced, each target checked reachable), every method "
+              "at its gains of the table above, noise-free, the excitation at rest off; runs "
+              f"end {POINT_TASK_END:g} s after the start of control (inf: not converged by "
+              "then). t_rel: to 1e-3 e(0); t_abs: to 10 um.", "",
+              "| robot | method | e(0) (m) | t_rel min / max (s) | t_abs min / max (s) | "
+              "t_abs slope (s per decade of e(0)) | t_rel <= t_c | t_abs <= t_c |",
+              "|---|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, str], list[StartErrorRun]] = {}
+    for r in res.predefined:
+        groups.setdefault((r.robot, r.method), []).append(r)
+    for (robot, method), runs in groups.items():
+        rel = np.array([r.t_conv_rel for r in runs])
+        ab = np.array([r.t_conv_abs for r in runs])
+        e0 = [r.e0 for r in runs]
+        lines.append(f"| {robot} | {method} | {_fmt(min(e0))} .. {_fmt(max(e0))} | "
+                     f"{rel.min():.3f} / {rel.max():.3f} | {ab.min():.3f} / {ab.max():.3f} | "
+                     f"{_slope(runs, 't_conv_abs'):.3f} | "
+                     f"{int(np.sum(rel <= runs[0].t_c))} / {len(runs)} | "
+                     f"{int(np.sum(ab <= runs[0].t_c))} / {len(runs)} |")
+    lines += ["", "### The paper's claims at equal speed", ""]
+    lines += _verdict_magnitude(res)
+    lines += _verdict_predefined(res, groups)
+    return lines
+
+
+def _verdict_magnitude(res: EqualTimeResult) -> list[str]:
+    ours = res.table[0]
+    others = res.table[1:]
+    out = ["- \"The errors achieved by our method are one order of magnitude smaller than those "
+           "achieved by existing two methods in both the noise-free and the noise-polluted "
+           "cases\" (Sec. IV-A-4)."]
+    for label, key in (("noise-polluted e_RMSE", "e_rmse_m"), ("noise-polluted e_max",
+                                                                 "e_max_m")):
+        ratios = {r.method: r.stats[key] / ours.stats[key] for r in others}
+        out.append(_ratio_line(f"At equal convergence time ({ours.t_conv:.3f} s), "
+                               f"{label}", ratios))
+    ratios = {r.method: r.free_e_rmse / ours.free_e_rmse for r in others}
+    out.append(_ratio_line(f"At equal convergence time, noise-free e_RMSE", ratios))
+    fronts = {m: [p for p in res.front if p.method == m] for m in METHODS}
+    per_speed = []
+    for p in fronts["ours"]:
+        mine = p.row()["e_rmse_median_m"]
+        vals = {m: _at_speed(fronts[m], p.t_conv) / mine for m in METHODS[1:]}
+        if all(math.isfinite(v) for v in vals.values()):
+            per_speed.append((p.t_conv, min(vals, key=vals.get), min(vals.values())))
+    if per_speed:
+        worst = min(per_speed, key=lambda x: x[2])
+        best = max(per_speed, key=lambda x: x[2])
+        verdict = "holds" if worst[2] >= 10 else "fails"
+        out.append(f"  - Along the fronts (median e_RMSE under noise, the baselines interpolated "
+                   f"to ours' t_conv at {len(per_speed)} of ours' speeds): the best baseline is "
+                   f"{worst[2]:.2f} times ours at worst ({worst[1]}, t_conv {worst[0]:.2f} s) and "
+                   f"{best[2]:.2f} times at best ({best[1]}, {best[0]:.2f} s): the claim "
+                   f"{verdict} at every speed" + ("." if verdict == "holds" else
+                                                  " (it needs 10 times)."))
+    return out
+
+
+def _ratio_line(label: str, ratios: Mapping[str, float]) -> str:
+    vals = {m: v for m, v in ratios.items() if math.isfinite(v)}
+    if len(vals) < len(ratios):
+        return f"  - {label}: cannot be judged (a method has no steady state)."
+    best = min(vals, key=vals.get)
+    verdict = "holds" if vals[best] >= 10 else "fails"
+    each = ", ".join(f"{m} {v:.2g} times ours" for m, v in vals.items())
+    return f"  - {label}: {each}; the claim {verdict} (best baseline {best}, {vals[best]:.2g})."
+
+
+def _verdict_predefined(res: EqualTimeResult, groups) -> list[str]:
+    out = ["- Theorem 1: \"Starting from initial error xi(0) != 0, the PTCZD model (2) ensures "
+           "that the error-monitoring function xi(t) converges to zero in predefined time t_c\"; "
+           "Sec. III: \"the proposed control system can drive the tracking error (in tracking "
+           "tasks) or position error (in point-to-point tasks) to zero in predefined time\". "
+           "(The paper does not write \"regardless of the initial state\"; Theorem 1's "
+           "\"starting from initial error xi(0) != 0\" is that claim.)"]
+    for robot in sorted({k[0] for k in groups}):
+        mine = groups[(robot, "ours")]
+        t_c = mine[0].t_c
+        ab = np.array([r.t_conv_abs for r in mine])
+        rel = np.array([r.t_conv_rel for r in mine])
+        e0 = [r.e0 for r in mine]
+        held = bool(np.all(ab <= t_c) and np.all(rel <= t_c))
+        out.append(f"  - {robot.upper()}, ours, e(0) {_fmt(min(e0))} to {_fmt(max(e0))} m: "
+                   f"within 10 um by {ab.max():.3f} s at the latest and within 1e-3 e(0) by "
+                   f"{rel.max():.3f} s, t_c = {t_c:g} s: "
+                   + ("holds for every start error" if held else
+                      f"fails for {int(np.sum((ab > t_c) | (rel > t_c)))} of {len(mine)}")
+                   + f"; t_abs grows {_slope(mine, 't_conv_abs'):.3f} s per decade of e(0).")
+        for method in METHODS[1:]:
+            runs = groups.get((robot, method), [])
+            if not runs:
+                continue
+            ab_b = np.array([r.t_conv_abs for r in runs])
+            slope = _slope(runs, "t_conv_abs")
+            # where the fitted growth would carry t_abs past t_c
+            reach = max(r.e0 for r in runs) * 10 ** ((t_c - ab_b.max()) / slope) if (
+                slope > 0 and ab_b.max() <= t_c) else math.nan
+            out.append(f"  - {robot.upper()}, {method} (same t_conv as ours on the Lissajous "
+                       f"task): t_abs {ab_b.min():.3f} to {ab_b.max():.3f} s, growing "
+                       f"{slope:.3f} s per decade of e(0); {int(np.sum(ab_b <= t_c))} of "
+                       f"{len(runs)} within t_c" + (
+                           f"; at that growth t_abs passes t_c from e(0) = {reach:.2g} m on"
+                           if math.isfinite(reach) else "") + ".")
+    return out
