@@ -64,11 +64,11 @@ FRONT_VALUES: Mapping[str, tuple[float, ...]] = {
     "oznd": (4.0, 6.3, 10.0, 16.0, 25.0, 40.0),
     "akf": (4.0, 6.3, 10.0, 16.0, 25.0, 40.0),
 }
-#: start of the front's steady state, task time (s): after the slowest point's t_conv
-#: (ours at t_c = 4 s: 2.8 s; OZND and AKF at 4 1/s: about 1.7 and 1.8 s)
-FRONT_STEADY_FROM = 3.0
+#: start of the front's steady state, task time (s): after the slowest point's noise-free
+#: t_conv (measured: ours at t_c = 4 s 2.78 s, OZND at 4 1/s 1.72 s, AKF at 4 1/s 3.28 s)
+FRONT_STEADY_FROM = 3.5
 #: task time at which the front's runs end, s (a 3 s window of the 10 s Lissajous period)
-FRONT_TASK_END = 6.0
+FRONT_TASK_END = 6.5
 #: the equal-time condition: |t_conv / t_conv(ours) - 1| <= MATCH_TOL
 MATCH_TOL = 0.02
 #: where the bisection stops (half the tolerance: the matched gain keeps a margin)
@@ -303,10 +303,10 @@ def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *
     methods = {m: spec.method(m) for m in METHODS}
     lissajous = ScenarioInfo.from_ssd(models / f"{methods['ours'].system}.ssd")
     t_c = lissajous.t_conv  # Table I's predefined time, s
-    front_stop = lissajous.t_control + FRONT_TASK_END
+    front_stop, steady = lissajous.t_control + FRONT_TASK_END, FRONT_STEADY_FROM
     if stop_time is not None:
         front_stop = min(front_stop, stop_time)
-    steady = min(FRONT_STEADY_FROM, (front_stop - lissajous.t_control) / 2)
+        steady = min(steady, (front_stop - lissajous.t_control) / 2)
     with contextlib.ExitStack() as stack:
         client = (stack.enter_context(cluster_client(workers, None)) if workers > 0 else None)
         run = _Runner(out, models, fmu_dir, client, workers, progress)
@@ -476,6 +476,11 @@ def _report_lines(res: EqualTimeResult, table1, paper_table1) -> list[str]:
                   "e_RMSE holds a transient): " + ", ".join(
                       f"{p.method} {p.gain.split('.')[-1]} = {p.value:g} ({p.t_conv:.2f} s)"
                       for p in late) + "."]
+    fastest = {m: min((p for p in res.front if p.method == m), key=lambda p: p.t_conv)
+               for m in dict.fromkeys(p.method for p in res.front)}
+    lines += ["", "Fastest noise-free t_conv on each front: " + "; ".join(
+        f"{m} {p.t_conv:.3f} s ({p.gain.split('.')[-1]} = {p.value:g})"
+        for m, p in fastest.items()) + "."]
     over = [p for p in res.front if p.method == "ours" and not p.t_conv <= p.value]
     if over:
         lines += ["", "Ours' points whose noise-free t_conv exceeds their t_c (the predefined time "
@@ -583,6 +588,17 @@ def _ratio_line(label: str, ratios: Mapping[str, float]) -> str:
     return f"  - {label}: {each}; the claim {verdict} (best baseline {best}, {vals[best]:.2g})."
 
 
+def _first_lines(mine: Sequence[StartErrorRun], others) -> str:
+    """Where ours reaches the 10 um band before every baseline (same start errors)."""
+    others = [o for o in others if len(o) == len(mine)]
+    if not others:
+        return ""
+    first = [m.t_conv_abs < min(o[i].t_conv_abs for o in others) for i, m in enumerate(mine)]
+    e0 = [m.e0 for m, f in zip(mine, first, strict=True) if f]
+    return (f"; ours reaches 10 um before both baselines from {sum(first)} of {len(mine)} start "
+            "errors" + (f" (e(0) {_fmt(min(e0))} to {_fmt(max(e0))} m)" if e0 else ""))
+
+
 def _verdict_predefined(res: EqualTimeResult, groups) -> list[str]:
     out = ["- Theorem 1: \"Starting from initial error xi(0) != 0, the PTCZD model (2) ensures "
            "that the error-monitoring function xi(t) converges to zero in predefined time t_c\"; "
@@ -602,7 +618,9 @@ def _verdict_predefined(res: EqualTimeResult, groups) -> list[str]:
                    f"{rel.max():.3f} s, t_c = {t_c:g} s: "
                    + ("holds for every start error" if held else
                       f"fails for {int(np.sum((ab > t_c) | (rel > t_c)))} of {len(mine)}")
-                   + f"; t_abs grows {_slope(mine, 't_conv_abs'):.3f} s per decade of e(0).")
+                   + f"; t_abs grows {_slope(mine, 't_conv_abs'):.3f} s per decade of e(0)"
+                   + _first_lines(mine, [groups.get((robot, m), []) for m in METHODS[1:]])
+                   + ".")
         for method in METHODS[1:]:
             runs = groups.get((robot, method), [])
             if not runs:
