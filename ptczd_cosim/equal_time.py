@@ -262,7 +262,7 @@ def _front_cases(method: str, values, tuned: Mapping[str, float]):
 def _bracket(points: Sequence[FrontPoint], target: float) -> tuple[float, float]:
     """Adjacent front values whose noise-free t_conv straddle ``target`` (gain rising)."""
     pts = sorted(points, key=lambda p: p.value)
-    for a, b in zip(pts, pts[1:]):
+    for a, b in zip(pts, pts[1:], strict=False):
         if a.t_conv >= target >= b.t_conv:
             return a.value, b.value
     raise ModelError(f"{pts[0].method}: the front's t_conv {[p.t_conv for p in pts]} s do not "
@@ -463,7 +463,8 @@ def _report_lines(res: EqualTimeResult, table1, paper_table1) -> list[str]:
              "1e-3 ||e(0)||. e_RMSE, e_max: the Table I noise over Table I's reported seeds, "
              f"steady state task time {res.steady_from:g} s to the end of the run (the same "
              "window for every point, after the slowest point's t_conv).", "",
-             "| method | IK speed | t_conv (s) | seeds | e_RMSE median (IQR) (m) | e_max median (m) |",
+             "| method | IK speed | t_conv (s) | seeds | e_RMSE median (IQR) (m) | "
+             "e_max median (m) |",
              "|---|---|---|---|---|---|"]
     for p in res.front:
         r = p.row()
@@ -557,7 +558,7 @@ def _verdict_magnitude(res: EqualTimeResult) -> list[str]:
         out.append(_ratio_line(f"At equal convergence time ({ours.t_conv:.3f} s), "
                                f"{label}", ratios))
     ratios = {r.method: r.free_e_rmse / ours.free_e_rmse for r in others}
-    out.append(_ratio_line(f"At equal convergence time, noise-free e_RMSE", ratios))
+    out.append(_ratio_line("At equal convergence time, noise-free e_RMSE", ratios))
     fronts = {m: [p for p in res.front if p.method == m] for m in METHODS}
     per_speed = []
     for p in fronts["ours"]:

@@ -426,7 +426,8 @@ def start_error_targets(robot: str, distances: tuple[float, ...], seed: int = 0,
     out = []
     for d in distances:
         draws = _reachable_draws(robot, r0, rng, lambda d=d: d, model)
-        goal = next((g for g, _ in zip(draws, range(max_draws)) if g is not None), None)
+        goal = next((g for g, _ in zip(draws, range(max_draws), strict=False)
+                     if g is not None), None)
         if goal is None:
             raise ModelError(f"{robot}: no reachable target {d:g} m from the start tip in "
                              f"{max_draws} draws")

@@ -114,7 +114,8 @@ def test_start_error_targets_lie_at_their_distances_inside_the_workspace(robot):
         assert np.linalg.norm(np.asarray(target) - r0) == pytest.approx(d, rel=1e-12)
         # independent of check_path's Newton steps: a bounded least-squares IK from the start
         # finds actuator positions inside the limits that reach the target to 1e-9 m
-        sol = least_squares(lambda phi: np.asarray(model.kinematics(phi), float).ravel()
+        sol = least_squares(lambda phi, target=target: np.asarray(model.kinematics(phi),
+                                                                  float).ravel()
                             - np.asarray(target), phi0, bounds=(lo, hi), xtol=1e-15,
                             ftol=1e-15, gtol=1e-15)
         assert np.linalg.norm(sol.fun) <= 1e-9
