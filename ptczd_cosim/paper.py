@@ -347,6 +347,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
                    [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
                     for row in table])
     from .equal_time import run_equal_time
+    from .equal_time_report import report_lines as equal_time_lines
 
     equal = run_equal_time(out, models_dir, fmu_dir, t1_spec, table1, stop_time=stop_time,
                            workers=workers, progress=progress, figures=figures)
@@ -362,7 +363,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
         if mc_rows:
             figs["montecarlo"] = plotting.monte_carlo_figure(out, mc_rows)
     _write_report(out, outcomes, table1, conv, figs, (wall, total), models_dir, fmu_dir,
-                  mc_rows, workers, points, equal.report_lines(table1, PAPER_TABLE1))
+                  mc_rows, workers, points, equal_time_lines(equal, table1, PAPER_TABLE1))
     return outcomes
 
 

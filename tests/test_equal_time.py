@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ptczd_cosim import equal_time, metrics, scenarios
+from ptczd_cosim.equal_time_report import report_lines
 from ptczd_cosim.errors import ModelError
 from ptczd_cosim.sweep import SweepSpec
 
@@ -209,7 +210,7 @@ def test_short_study_writes_the_tables_of_the_issue(short_study):
 
 def test_short_study_report_quotes_its_numbers(short_study):
     out, res, table1 = short_study
-    text = "\n".join(res.report_lines(table1))
+    text = "\n".join(report_lines(res, table1))
     assert "one order of magnitude smaller" in text and "in predefined time t_c" in text
     ours, oznd = res.table[0], res.table[1]
     ratio = oznd.stats["e_rmse_m"] / ours.stats["e_rmse_m"]
