@@ -49,7 +49,8 @@ import numpy as np
 from .errors import ModelError
 
 __all__ = ["METHODS", "IK_GAIN", "FRONT_VALUES", "FRONT_STEADY_FROM", "FRONT_TASK_END",
-           "MATCH_TOL", "MATCH_AIM", "START_ERRORS", "START_ERROR_SEEDS", "POINT_TASK_END",
+           "MATCH_TOL", "MATCH_AIM", "MATCH_PROBES", "START_ERRORS", "START_ERROR_SEEDS",
+           "POINT_TASK_END",
            "PARETO_COLUMNS", "EQUAL_TIME_COLUMNS", "PREDEFINED_COLUMNS", "match_gain",
            "FrontPoint", "EqualTimeRow", "StartErrorRun", "EqualTimeResult", "run_equal_time",
            "write_tables"]
@@ -69,10 +70,13 @@ FRONT_VALUES: Mapping[str, tuple[float, ...]] = {
 FRONT_STEADY_FROM = 3.5
 #: task time at which the front's runs end, s (a 3 s window of the 10 s Lissajous period)
 FRONT_TASK_END = 6.5
-#: the equal-time condition: |t_conv / t_conv(ours) - 1| <= MATCH_TOL
+#: the equal-time condition: ``abs(t_conv / t_conv_ours - 1) <= MATCH_TOL``
 MATCH_TOL = 0.02
 #: where the bisection stops (half the tolerance: the matched gain keeps a margin)
 MATCH_AIM = 0.01
+#: gains measured per bisection round (a constant, so that the gains found, and the runs'
+#: identities, do not depend on the number of worker processes)
+MATCH_PROBES = 2
 #: initial errors of the point-to-point runs, m: 20 log-spaced values over 2.2 decades (the
 #: measured e(0), after probing, differs from the distance by up to 4 % at 0.2 mm)
 START_ERRORS = tuple(float(d) for d in np.geomspace(2e-4, 3e-2, 20))
@@ -348,7 +352,7 @@ def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *
                 return res.metric("t_conv")
 
             lo, hi = _bracket([p for p in front if p.method == name], target)
-            g, t, tried = match_gain(measure, target, lo, hi, probes=max(1, workers))
+            g, t, tried = match_gain(measure, target, lo, hi, probes=MATCH_PROBES)
             gains = {noise: {**_tuned(table1, name, noise), gain: g}
                      for noise in ("free", "noisy")}
             rep = run(m, f"table1/{name}", True, spec.reported, stop_time, None,
