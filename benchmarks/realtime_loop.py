@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     structure = read_ssd(ssd)
     info = ScenarioInfo.from_structure(structure)
     for component in structure.components:
-        ensure_fmu(Path(component.source).stem, args.fmu_dir)
+        ensure_fmu(Path(component.source).stem, args.fmu_dir, model_exchange=False)
     env = use_loopback({**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     print(f"Cyclone DDS configuration: {env['CYCLONEDDS_URI']}")
     with tempfile.TemporaryDirectory() as tmp:

@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     structure = read_ssd(ssd)
     info = ScenarioInfo.from_structure(structure)
     for component in structure.components:
-        ensure_fmu(Path(component.source).stem, args.fmu_dir)
+        ensure_fmu(Path(component.source).stem, args.fmu_dir, model_exchange=False)
     stop = info.t_control + 0.2 if args.quick else info.stop_time
     env = use_loopback({**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     args.out.mkdir(parents=True, exist_ok=True)
