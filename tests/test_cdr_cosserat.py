@@ -571,3 +571,33 @@ def test_model_exchange_keeps_the_last_solution_when_the_solve_fails():
     assert code >= 1 and "did not converge" in block.status_messages[code - 1]
     np.testing.assert_array_equal(x_kept[:-2], x[:-2])  # all but the residual and hold_phi0
     np.testing.assert_array_equal(y[:-1], x[-len(y) - 1:-2])  # the last outputs
+
+
+def test_one_derivative_direction_at_a_time_gives_the_same_numbers_to_the_last_bit():
+    """The rod's functions are built with CasADi bundling one derivative direction per function
+    (``DERIVATIVE_DIRECTIONS``, for C a fraction of the size): the same rod built with CasADi's
+    default bundle of up to 64 directions gives the same tip, Jacobian, solution and second
+    derivative bit for bit, and the global option is restored after the build."""
+    before = ca.GlobalOptions.getMaxNumDir()
+    bounded = cc.build_cosserat(PRM)
+    assert ca.GlobalOptions.getMaxNumDir() == before
+    assert cc.DERIVATIVE_DIRECTIONS == 1
+    with cc.derivative_directions(64):
+        bundled = cc._build_functions(PRM)
+    phi = np.array([2e-3, -1e-3, -1e-3, 1e-3, 0.0, 0.0])
+    loads = np.r_[[0.02, 0.0, -0.01], [0.0, -0.03, 0.0], 0.1, [0.0, 0.0, -0.05]]
+    phi_dot = np.array([1e-3, 0.0, -2e-3, 0.0, 5e-4, 0.0])
+    got = bounded.tip_displacement(phi, loads, np.zeros(12), phi_dot)
+    ref = bundled.tip_displacement(phi, loads, np.zeros(12), phi_dot)
+    assert float(got[3]) < cc.RESIDUAL_TOL
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, "1"])
+def test_derivative_directions_rejects_what_is_not_a_positive_integer(bad):
+    before = ca.GlobalOptions.getMaxNumDir()
+    with pytest.raises(ValueError, match="expected an integer >= 1"):
+        with cc.derivative_directions(bad):
+            pass
+    assert ca.GlobalOptions.getMaxNumDir() == before

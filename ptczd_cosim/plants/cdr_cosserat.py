@@ -104,7 +104,7 @@ from ..errors import ModelError
 from .actuators import actuator_acceleration
 from .arcs import skew
 from .cdr import CdrParams, tendon_actuators
-from .model import PlantModel, check_finite, check_positive, plant_model
+from .model import PlantModel, check_finite, check_positive, derivative_directions, plant_model
 from .plant_block import (
     SolvedKinematics,
     assemble_plant_block,
@@ -477,8 +477,20 @@ def build_cosserat(params: CdrCosseratParams | None = None) -> CosseratModel:
     return _build(prm)
 
 
+#: the derivative directions CasADi bundles into one function of the rod
+#: (:func:`~ptczd_cosim.plants.model.derivative_directions`): the shooting's Jacobians by 12
+#: directions as 12 calls of one direction's derivative give the same numbers from 40 % of the
+#: C (5 MB instead of 13 MB of Co-Simulation code, 17 MB instead of 48 MB of Model Exchange)
+DERIVATIVE_DIRECTIONS = 1
+
+
 @functools.lru_cache(maxsize=8)
 def _build(prm: CdrCosseratParams) -> CosseratModel:
+    with derivative_directions(DERIVATIVE_DIRECTIONS):
+        return _build_functions(prm)
+
+
+def _build_functions(prm: CdrCosseratParams) -> CosseratModel:
     n = prm.n_tendons
     k_se_np, k_bt_np = prm.stiffness()
     k_se, k_bt = ca.DM(k_se_np), ca.DM(k_bt_np)
@@ -879,6 +891,11 @@ def build_cdr_cosserat(params: CdrCosseratParams | None = None) -> PlantModel:
     """
 
     prm = CdrCosseratParams() if params is None else params
+    with derivative_directions(DERIVATIVE_DIRECTIONS):
+        return _plant(prm)
+
+
+def _plant(prm: CdrCosseratParams) -> PlantModel:
     model = build_cosserat(prm)
     names, descriptions, acts, home = tendon_actuators(prm.robot)
     n = prm.n_tendons

@@ -3,7 +3,8 @@ plant parameter sets share."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import contextlib
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -20,12 +21,36 @@ __all__ = [
     "check_finite",
     "as_tuple",
     "plant_model",
+    "derivative_directions",
 ]
 
 #: Slack (in the constraint's own unit, m for the CTR translations) below which an actuation
 #: constraint counts as violated: far above round-off of positions of order 0.1 m, far below
 #: any physically meaningful overlap of two tubes.
 CONSTRAINT_TOL = 1e-9
+
+
+@contextlib.contextmanager
+def derivative_directions(n: int) -> Iterator[None]:
+    """Within the block, CasADi bundles at most ``n`` directions into one derivative function
+    (``casadi.GlobalOptions.setMaxNumDir``; CasADi's default is 64).
+
+    A Jacobian by 12 forward directions through a function called many times (the RK4 step of
+    a shooting) is otherwise one generated ``fwd12_`` function of about 13 times the function's
+    own size: with ``n = 1`` it is the ``fwd1_`` function, which second derivatives need
+    anyway, called once per direction. The derivatives are the same operations, direction by
+    direction, so the same numbers to the last bit; the generated C is a fraction of the size
+    and compiles in a fraction of the time. The previous bound is restored on exit (the option
+    is global: the block must not run while another thread builds CasADi functions).
+    """
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"n = {n!r}; expected an integer >= 1")
+    previous = ca.GlobalOptions.getMaxNumDir()
+    ca.GlobalOptions.setMaxNumDir(n)
+    try:
+        yield
+    finally:
+        ca.GlobalOptions.setMaxNumDir(previous)
 
 
 def as_tuple(name: str, values: Sequence[float], n: int | None = None) -> tuple[float, ...]:
