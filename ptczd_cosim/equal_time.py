@@ -271,7 +271,7 @@ def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *
                    front_values: Mapping[str, Sequence[float]] = FRONT_VALUES,
                    start_errors: Sequence[float] = START_ERRORS,
                    stop_time: float | None = None, workers: int = 2, progress: bool = False,
-                   figures: bool = True) -> EqualTimeResult:
+                   figures: bool = True, client=None) -> EqualTimeResult:
     """Run the three studies (module docstring) into ``out/equal_time/`` and write their
     tables (:func:`write_tables`) and, with ``figures``, figures into ``out/figures/``.
 
@@ -290,6 +290,8 @@ def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *
         halfway through its task time if that is earlier than :data:`FRONT_STEADY_FROM`.
     workers : int
         Processes of the one Dask cluster (0: this process).
+    client : distributed.Client, optional
+        The Dask client to run on instead (the paper job's one cluster).
     """
     from .scenarios import start_error_targets
     from .ssp import ScenarioInfo
@@ -306,7 +308,8 @@ def run_equal_time(out: str | Path, models: str | Path, fmu_dir, spec, table1, *
         front_stop = min(front_stop, stop_time)
         steady = min(steady, (front_stop - lissajous.t_control) / 2)
     with contextlib.ExitStack() as stack:
-        client = (stack.enter_context(cluster_client(workers, None)) if workers > 0 else None)
+        if client is None and workers > 0:
+            client = stack.enter_context(cluster_client(workers, None))
         run = _Runner(out, models, fmu_dir, client, workers, progress)
         # 1. fronts
         front: list[FrontPoint] = []

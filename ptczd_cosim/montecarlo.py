@@ -122,7 +122,7 @@ def _row(sweep: str, variant: str, label: str, bound: float, res, folder: Path) 
 def run_monte_carlo(out: str | Path, models: str | Path, fmu_dir: str | Path | None = None,
                     samples: int | None = None, isolation_samples: int = ISOLATION_SAMPLES,
                     stop_time: float | None = None, workers: int = 2,
-                    progress: bool = False) -> list[MonteCarloRow]:
+                    progress: bool = False, client=None) -> list[MonteCarloRow]:
     """Run the Monte Carlo sweeps into ``out/montecarlo/`` (see the module docstring).
 
     Parameters
@@ -142,6 +142,8 @@ def run_monte_carlo(out: str | Path, models: str | Path, fmu_dir: str | Path | N
         Processes of the sweeps' local Dask cluster (0: this process).
     progress : bool
         Progress bars.
+    client : distributed.Client, optional
+        A Dask client every sweep runs on (the paper job's one cluster) instead.
 
     Returns
     -------
@@ -169,6 +171,6 @@ def run_monte_carlo(out: str | Path, models: str | Path, fmu_dir: str | Path | N
             name=f"{spec.name}: {variant}")
         folder = out / "montecarlo" / f"{name}-{variant}"
         folder.mkdir(parents=True, exist_ok=True)
-        res = run_sweep(spec, folder, workers=workers, progress=progress)
+        res = run_sweep(spec, folder, workers=workers, client=client, progress=progress)
         rows.append(_row(name, variant, label, bound, res, folder))
     return rows

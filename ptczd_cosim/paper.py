@@ -37,6 +37,7 @@ its recorded signals (for figures) in ``DIR/runs/<key>.npz``
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -287,7 +288,7 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     parallel (0 or 1: one after another in this process; the results are the same bit for bit).
     ``point_count`` random point-to-point targets run per robot (:func:`paper_runs`).
     """
-    from .fmu.build import build_all
+    from .fmu.build import build_all, start_build
     from .ssp import read_ssd
     from .study import models_dir as package_models
     from .table1 import load_table1, replace_seeds, run_table1
@@ -303,82 +304,126 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
     t1_spec = load_table1(models_dir / "table1.toml")
     t1_spec = replace_seeds(t1_spec, calibration_seeds or t1_spec.calibration[0],
                             seeds or t1_spec.reported[0])
-    systems = {*(m.system for m in t1_spec.methods), *(r.scenario for r in paper_runs(
+    t1_systems = {m.system for m in t1_spec.methods}
+    systems = {*t1_systems, *(r.scenario for r in paper_runs(
         stop_time, models_dir, point_count=point_count))}
-    needed = sorted({Path(c.source).stem for name in systems
-                     for c in read_ssd(models_dir / f"{name}.ssd").components})
-    fmu_bar = None
-    if progress:
-        from tqdm import tqdm
 
-        fmu_bar = tqdm(total=len(needed), desc="FMUs (cached)", unit="fmu")
+    def fmus_of(names) -> list[str]:
+        return sorted({Path(c.source).stem for name in names
+                       for c in read_ssd(models_dir / f"{name}.ssd").components})
 
-    def built(res) -> None:
-        if fmu_bar is not None:
-            fmu_bar.set_postfix_str(res.name)
-            fmu_bar.update()
-
-    # the studies co-simulate: the Co-Simulation interface is all they need
+    # Table I's FMUs first; the others (the Cosserat plant's compile takes a minute or two on
+    # one core) compile while Table I runs, and are waited for before the runs that use them.
+    # The studies co-simulate: the Co-Simulation interface is all they need.
+    first = fmus_of(t1_systems)
+    later_names = [name for name in fmus_of(systems) if name not in first]
+    bar = _FmuBar(progress)
+    bar.open(len(first), "FMUs of Table I (cached)")
     try:
-        build_all(needed, fmu_dir, model_exchange=False, progress=built)
+        build_all(first, fmu_dir, model_exchange=False, progress=bar.done)
     finally:
-        if fmu_bar is not None:
-            fmu_bar.close()
+        bar.close()
     t_start = time.perf_counter()
-    table1 = run_table1(out, models_dir, fmu_dir, t1_spec, stop_time=stop_time,
-                        workers=workers, progress=progress)
-    gains = {(m.name, n): {**m.fixed, **table1.best[(m.name, n)]}
-             for m in t1_spec.methods for n in ("free", "noisy")}
-    runs = paper_runs(stop_time, models_dir, gains, table1.seeds[0], point_count)
-    outcomes = _execute_all(runs, models_dir, fmu_dir, store, workers, progress)
-    wall = time.perf_counter() - t_start
+    later = start_build(later_names, fmu_dir, model_exchange=False, progress=bar.done)
+    with contextlib.ExitStack() as stack:
+        # one Dask cluster for every sweep of the job (a cluster per sweep cost its start and
+        # the loading of the systems again, 47 times); closed before the report's figures
+        client = None
+        if workers > 1:
+            from .sweep.cluster import cluster_client
 
-    cols = ["key", "scenario", "group", "status", "t_conv_design", "e0", "e_rmse", "e_max",
-            "t_conv", "jacobian_error_median", "wall_seconds", "reused", "input_hash"]
-    _write_csv(out / "runs.csv", cols, [[getattr(o, c) for c in cols] for o in outcomes])
-    _write_table1(out, table1)
-    conv = [o for o in outcomes if o.group in ("scenario", "sweep")]
-    est_cols = ["estimator_active_fraction", "jacobian_rel_err_start", "jacobian_rel_err_end"]
-    _write_csv(out / "convergence.csv", ["scenario", "t_c", "t_conv", *est_cols],
-               [[o.key, o.t_conv_design, o.t_conv, *(getattr(o, c) for c in est_cols)]
-                for o in conv])
-    points = [o for o in outcomes if o.group == "point"]
-    _write_csv(out / "point_targets.csv",
-               ["robot", "target", "distance_m", "t_c", "t_conv", "status", *est_cols],
-               [[o.labels["robot"], " ".join(f"{c:.6f}" for c in o.labels["target"]),
-                 f"{o.e0:.6f}", o.t_conv_design, o.t_conv, o.status,
-                 *(getattr(o, c) for c in est_cols)] for o in points])
-    mc_rows = []
-    if monte_carlo:
-        from .montecarlo import ISOLATION_SAMPLES, run_monte_carlo
+            client = stack.enter_context(cluster_client(workers, None))
+        try:
+            table1 = run_table1(out, models_dir, fmu_dir, t1_spec, stop_time=stop_time,
+                                workers=workers, progress=progress, client=client)
+        finally:
+            bar.open(len(later_names) - bar.count, "other FMUs (compiled while Table I ran)")
+            try:
+                later.wait()
+            finally:
+                bar.close()
+        gains = {(m.name, n): {**m.fixed, **table1.best[(m.name, n)]}
+                 for m in t1_spec.methods for n in ("free", "noisy")}
+        runs = paper_runs(stop_time, models_dir, gains, table1.seeds[0], point_count)
+        outcomes = _execute_all(runs, models_dir, fmu_dir, store, workers, progress)
+        wall = time.perf_counter() - t_start
 
-        mc_rows = run_monte_carlo(
-            out, models_dir, fmu_dir, samples=mc_samples,
-            isolation_samples=ISOLATION_SAMPLES if mc_isolation_samples is None
-            else mc_isolation_samples, stop_time=stop_time, workers=workers, progress=progress)
-        table = [r.csv_row() for r in mc_rows]
-        _write_csv(out / "montecarlo.csv", list(table[0]),
-                   [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
-                    for row in table])
-    from .equal_time import run_equal_time
-    from .equal_time_report import report_lines as equal_time_lines
+        cols = ["key", "scenario", "group", "status", "t_conv_design", "e0", "e_rmse", "e_max",
+                "t_conv", "jacobian_error_median", "wall_seconds", "reused", "input_hash"]
+        _write_csv(out / "runs.csv", cols, [[getattr(o, c) for c in cols] for o in outcomes])
+        _write_table1(out, table1)
+        conv = [o for o in outcomes if o.group in ("scenario", "sweep")]
+        est_cols = ["estimator_active_fraction", "jacobian_rel_err_start", "jacobian_rel_err_end"]
+        _write_csv(out / "convergence.csv", ["scenario", "t_c", "t_conv", *est_cols],
+                   [[o.key, o.t_conv_design, o.t_conv, *(getattr(o, c) for c in est_cols)]
+                    for o in conv])
+        points = [o for o in outcomes if o.group == "point"]
+        _write_csv(out / "point_targets.csv",
+                   ["robot", "target", "distance_m", "t_c", "t_conv", "status", *est_cols],
+                   [[o.labels["robot"], " ".join(f"{c:.6f}" for c in o.labels["target"]),
+                     f"{o.e0:.6f}", o.t_conv_design, o.t_conv, o.status,
+                     *(getattr(o, c) for c in est_cols)] for o in points])
+        mc_rows = []
+        if monte_carlo:
+            from .montecarlo import ISOLATION_SAMPLES, run_monte_carlo
 
-    equal = run_equal_time(out, models_dir, fmu_dir, t1_spec, table1, stop_time=stop_time,
-                           workers=workers, progress=progress, figures=figures)
+            mc_rows = run_monte_carlo(
+                out, models_dir, fmu_dir, samples=mc_samples,
+                isolation_samples=ISOLATION_SAMPLES if mc_isolation_samples is None
+                else mc_isolation_samples, stop_time=stop_time, workers=workers, progress=progress,
+                client=client)
+            table = [r.csv_row() for r in mc_rows]
+            _write_csv(out / "montecarlo.csv", list(table[0]),
+                       [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
+                        for row in table])
+        from .equal_time import run_equal_time
+        from .equal_time_report import report_lines as equal_time_lines
+
+        equal = run_equal_time(out, models_dir, fmu_dir, t1_spec, table1, stop_time=stop_time,
+                               workers=workers, progress=progress, figures=figures,
+                               client=client)
     total = time.perf_counter() - t_start
     figs: dict[str, list[str]] = {}
     if figures:
         from . import plotting
 
+        extra = {"table1": lambda: plotting.table1_figures(out, table1)}
+        if mc_rows:
+            extra["montecarlo"] = lambda: plotting.monte_carlo_figure(out, mc_rows)
         figs = plotting.paper_figures(out, outcomes, {
             o.scenario: ScenarioInfo.from_ssd(models_dir / f"{o.scenario}.ssd")
-            for o in outcomes})
-        figs["table1"] = plotting.table1_figures(out, table1)
-        if mc_rows:
-            figs["montecarlo"] = plotting.monte_carlo_figure(out, mc_rows)
+            for o in outcomes}, workers=workers, extra=extra)
     _write_report(out, outcomes, table1, conv, figs, (wall, total), models_dir, fmu_dir,
                   mc_rows, workers, points, equal_time_lines(equal, table1, PAPER_TABLE1))
     return outcomes
+
+
+class _FmuBar:
+    """A progress bar of the FMUs as they are done, shown only while it is open (between the
+    two parts of the build, Table I's own bars are on the screen); ``count`` done while it
+    was closed."""
+
+    def __init__(self, progress: bool) -> None:
+        self.progress, self.bar, self.count = progress, None, 0
+
+    def open(self, total: int, desc: str) -> None:
+        self.count = 0
+        if self.progress and total > 0:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="fmu")
+
+    def done(self, res) -> None:
+        if self.bar is None:
+            self.count += 1
+            return
+        self.bar.set_postfix_str(res.name)
+        self.bar.update()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        self.bar, self.count = None, 0
 
 
 def _execute_one(args) -> RunOutcome:

@@ -254,31 +254,49 @@ def _sweep_figure(out, outcomes, scenarios) -> list[str]:
     return _save(fig, f"{out}/figures", "sweep-t_c")
 
 
-def paper_figures(out, outcomes, scenarios) -> dict[str, list[str]]:
+def paper_figures(out, outcomes, scenarios, workers: int = 0,
+                  extra=None) -> dict[str, list[str]]:
     """Every figure of the paper's studies into ``out/figures``; returns name -> files
     (relative to ``out``). ``outcomes`` are :class:`~ptczd_cosim.paper.RunOutcome` objects whose
     signals were kept; ``scenarios`` maps system names to their
     :class:`~ptczd_cosim.ssp.ScenarioInfo` (read from the SSDs: t_control, robot, t_c,
-    actuator scale)."""
-    figs: dict[str, list[str]] = {}
-    for o in outcomes:
-        if o.group == "scenario" and o.signals and o.status == "completed":
-            figs[o.key] = _scenario_figures(out, o, scenarios[o.scenario])
-    free = [o for o in outcomes if o.group == "table1" and o.labels.get("noise") == "free"
-            and o.signals]
-    jac = _jacobian_figure(out, free, scenarios, "table1-jacobians",
-                           lambda o: o.labels["method"])
-    if jac:
-        figs["Table I Jacobian estimates"] = jac
-    point = [o for o in outcomes if o.group == "scenario" and o.signals
-             and o.status == "completed" and o.scenario.endswith("_point")]
-    jac = _jacobian_figure(out, point, scenarios, "point-jacobians", lambda o: o.key)
-    if jac:
-        figs["point-to-point Jacobian estimates"] = jac
-    sw = _sweep_figure(out, outcomes, scenarios)
-    if sw:
-        figs["t_c sweep"] = sw
-    return figs
+    actuator scale). With ``workers`` > 1 the scenarios' figures are drawn in that many
+    processes (spawned) while this one draws the rest: the same files, in a fraction of the
+    time. ``extra`` maps more names to functions of no argument that draw and return their
+    files, called here meanwhile."""
+    shown = [o for o in outcomes if o.group == "scenario" and o.signals
+             and o.status == "completed"]
+    pool = None
+    if workers > 1 and len(shown) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        pending = {o.key: (pool.submit(_scenario_figures, out, o, scenarios[o.scenario])
+                           if pool is not None else None) for o in shown}
+        rest: dict[str, list[str]] = {}
+        free = [o for o in outcomes if o.group == "table1"
+                and o.labels.get("noise") == "free" and o.signals]
+        jac = _jacobian_figure(out, free, scenarios, "table1-jacobians",
+                               lambda o: o.labels["method"])
+        if jac:
+            rest["Table I Jacobian estimates"] = jac
+        point = [o for o in shown if o.scenario.endswith("_point")]
+        jac = _jacobian_figure(out, point, scenarios, "point-jacobians", lambda o: o.key)
+        if jac:
+            rest["point-to-point Jacobian estimates"] = jac
+        sw = _sweep_figure(out, outcomes, scenarios)
+        if sw:
+            rest["t_c sweep"] = sw
+        for name, draw in (extra or {}).items():
+            rest[name] = draw()
+        figs = {o.key: (pending[o.key].result() if pool is not None
+                        else _scenario_figures(out, o, scenarios[o.scenario])) for o in shown}
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    return {**figs, **rest}
 
 
 def monte_carlo_figure(out, rows) -> list[str]:

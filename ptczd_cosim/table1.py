@@ -206,9 +206,11 @@ def seed_sweep(method: MethodSpec, noisy: bool, grid, fixed, seeds: tuple[int, i
 
 def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None = None,
                spec: Table1Spec | None = None, stop_time: float | None = None,
-               workers: int = 2, progress: bool = False) -> Table1Result:
+               workers: int = 2, progress: bool = False, client=None) -> Table1Result:
     """Tune, select and report every method of ``spec`` (default ``models/table1.toml``) in
-    both noise cases; the sweeps go to ``out/tuning/`` and ``out/table1/``."""
+    both noise cases; the sweeps go to ``out/tuning/`` and ``out/table1/``. ``client``: a
+    Dask client every sweep runs on (the paper job's one cluster) instead of a local cluster
+    of ``workers`` processes per sweep."""
     from .sweep import run_sweep
 
     out, models = Path(out), Path(models)
@@ -224,7 +226,7 @@ def run_table1(out: str | Path, models: str | Path, fmu_dir: str | Path | None =
         sp = seed_sweep(method, noisy, grid, fixed, seeds, models, fmu_dir, stop_time,
                         f"Table I {method.name} {'noisy' if noisy else 'free'}")
         folder.mkdir(parents=True, exist_ok=True)
-        res = run_sweep(sp, folder, workers=workers, progress=progress)
+        res = run_sweep(sp, folder, workers=workers, client=client, progress=progress)
         nonlocal seconds
         seconds += sum(float(r.get("seconds") or 0.0) for r in res.records if r)
         return res

@@ -38,6 +38,15 @@ def pytest_configure(config) -> None:
     collected) in a temporary folder instead of ``.hypothesis/`` in the working directory."""
     config.stash[HYPOTHESIS_HOME] = Path(tempfile.mkdtemp(prefix="ptczd-hypothesis-"))
     set_hypothesis_home_dir(config.stash[HYPOTHESIS_HOME])
+    # pytest -n N (pytest-xdist): its default "load" distribution, except that the tests of one
+    # xdist_group go to one worker, so that the module fixture of an expensive study (the short
+    # paper job of tests/test_paper.py) is set up once, not on every worker that gets one of
+    # its tests: xdist's "loadgroup", in the controller (its scheduler) and in the workers
+    # (which name the grouped tests by their group)
+    if getattr(config.option, "dist", "no") == "load":
+        config.option.dist = "loadgroup"
+    if hasattr(config, "workerinput"):
+        config.option.loadgroup = True
 
 
 def pytest_unconfigure(config) -> None:

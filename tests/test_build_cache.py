@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from ptczd_cosim.fmu.build import FmuRecipe, build_all, ensure_fmu, fmu_guid
+from ptczd_cosim.fmu.build import FmuRecipe, build_all, ensure_fmu, fmu_guid, start_build
 from ptczd_cosim.fmu.cache import BuildCache, default_cache
 
 SENSOR = {"sensor": FmuRecipe("ptczd_cosim.blocks.sensor", "build_sensor")}
@@ -53,6 +53,33 @@ def test_one_compile_of_the_model_serves_both_fmi_versions(tmp_path, counting_gc
     # model.c once; each version's wrapper once
     assert _compiled(counting_gcc) == ["fmi2_wrapper.c", "fmi3_wrapper.c", "model.c"]
     assert len(list((cache.root / "objects").glob("*/*.o"))) == 3
+
+
+def test_start_build_returns_with_the_compiles_running_and_wait_finishes_them(tmp_path,
+                                                                            monkeypatch):
+    """The paper job runs Table I while the other FMUs compile: ``start_build`` returns once
+    the C is generated, with the compiles still running. A ``gcc`` first on PATH holds every
+    compile until a gate file exists (at most 60 s): were ``start_build`` to wait for the
+    compiles, it would return only after that hold, with the FMU in place."""
+    real = shutil.which("gcc")
+    assert real is not None
+    gate, folder = tmp_path / "gate", tmp_path / "bin"
+    folder.mkdir()
+    script = folder / "gcc"
+    script.write_text(
+        "#!/bin/sh\n"
+        f'for a in "$@"; do case "$a" in *.c) i=0; while [ ! -e {gate} ] && [ $i -lt 600 ]; '
+        "do sleep 0.1; i=$((i+1)); done ;; esac; done\n"
+        f'exec {real} "$@"\n')
+    script.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{folder}{os.pathsep}{os.environ['PATH']}")
+    fmus = tmp_path / "fmus"
+    later = start_build(["sensor"], fmus, catalogue=SENSOR, cache=BuildCache(tmp_path / "c"))
+    assert not (fmus / "sensor.fmu").exists() and not gate.exists()
+    gate.touch()
+    res = later.wait()
+    assert [r.built for r in res] == [True] and fmu_guid(res[0].path) is not None
+    assert later.wait() is res
 
 
 def test_a_second_folder_takes_its_fmus_from_the_cache_without_compiling(tmp_path,

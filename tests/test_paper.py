@@ -12,6 +12,9 @@ import pytest
 from ptczd_cosim import paper
 from ptczd_cosim.ssp import read_ssd
 
+#: one worker sets the short study up and runs all of its tests (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("paper")
+
 # 3 s of task time after the 1.3 s probing phase: enough for t_c = 1 s and the t_c = 0.5 s
 # sweep point; the t_c = 2, 5 s points and the 5 s point-to-point task end before their t_c and
 # report no steady state (NaN), which the test checks too

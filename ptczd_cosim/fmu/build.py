@@ -61,6 +61,8 @@ __all__ = [
     "BuildResult",
     "ensure_fmu",
     "build_all",
+    "start_build",
+    "BuildInProgress",
     "fmu_guid",
     "with_options",
     "DEFAULT_FMU_DIR",
@@ -497,18 +499,11 @@ def _check_versions(fmi_versions: Sequence[str]) -> tuple[str, ...]:
 def build_all(
     names: Sequence[str] | None = None,
     fmu_dir: str | os.PathLike[str] = DEFAULT_FMU_DIR,
-    *,
-    force: bool = False,
-    jobs: int | None = None,
-    keep_going: bool = False,
-    catalogue: Mapping[str, FmuRecipe] | None = None,
-    fmi_versions: Sequence[str] = ("2.0",),
-    model_exchange: bool = True,
-    cache: BuildCache | bool | None = True,
-    progress: Callable[[BuildResult], None] | None = None,
+    **options,
 ) -> list[BuildResult]:
     """:func:`ensure_fmu` for each of ``names`` (default: the whole catalogue) and each of
-    ``fmi_versions``, with up to ``jobs`` compilers at once (default: every core).
+    ``fmi_versions``, with up to ``jobs`` compilers at once (default: every core):
+    :func:`start_build` and then its :meth:`BuildInProgress.wait`.
 
     The FMUs that are fresh in ``fmu_dir`` or held by the cache are done first; the others'
     blocks and sources are then made one after the other in this thread (CasADi), each handed
@@ -518,16 +513,76 @@ def build_all(
 
     Parameters
     ----------
-    keep_going : bool
-        Return a :class:`BuildResult` with ``error`` set for an FMU that failed instead of
-        raising, and build the others.
-    progress : callable, optional
-        Called with each :class:`BuildResult` as its FMU is done (from this thread).
+    names, fmu_dir, **options
+        As for :func:`start_build`: ``force``, ``jobs``, ``keep_going``, ``catalogue``,
+        ``fmi_versions``, ``model_exchange``, ``cache``, ``progress``.
 
     Returns
     -------
     list of BuildResult
         In the order of ``names``, and for each name in the order of ``fmi_versions``.
+    """
+    return start_build(names, fmu_dir, **options).wait()
+
+
+class BuildInProgress:
+    """The compiles :func:`start_build` left running; :meth:`wait` finishes the build."""
+
+    def __init__(self, wait: Callable[[], list[BuildResult]]) -> None:
+        self._wait = wait
+        self._results: list[BuildResult] | None = None
+
+    def wait(self) -> list[BuildResult]:
+        """Wait for the compiles (and build what another process held), in this thread;
+        returns what :func:`build_all` returns. Raises as :func:`build_all` does."""
+        if self._results is None:
+            self._results = self._wait()
+        return self._results
+
+
+def start_build(
+    names: Sequence[str] | None = None,
+    fmu_dir: str | os.PathLike[str] = DEFAULT_FMU_DIR,
+    *,
+    force: bool = False,
+    jobs: int | None = None,
+    keep_going: bool = False,
+    catalogue: Mapping[str, FmuRecipe] | None = None,
+    fmi_versions: Sequence[str] = ("2.0",),
+    model_exchange: bool = True,
+    cache: BuildCache | bool | None = True,
+    progress: Callable[[BuildResult], None] | None = None,
+) -> BuildInProgress:
+    """:func:`build_all` up to the compiles: every CasADi step (blocks, generated C) is done in
+    this thread before it returns, the compilers are left running in threads of their own, and
+    :meth:`BuildInProgress.wait` (from this thread) finishes the build. Meanwhile the caller
+    may do other work, so long as it does not need these FMUs (the paper job runs Table I
+    while the plants it does not use compile).
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Catalogue names (default: the whole catalogue).
+    fmu_dir : path-like
+        The FMU folder.
+    force : bool
+        Compile afresh, taking nothing from the build cache and storing nothing in it.
+    jobs : int, optional
+        Compilers at once (default: every core).
+    keep_going : bool
+        Return a :class:`BuildResult` with ``error`` set for an FMU that failed instead of
+        raising, and build the others.
+    catalogue : mapping, optional
+        Name -> :class:`FmuRecipe` (default :data:`CATALOGUE`).
+    fmi_versions : sequence of str
+        "2.0" and/or "3.0".
+    model_exchange : bool
+        Also the Model Exchange interface of the blocks that have one.
+    cache : BuildCache, bool or None
+        The build cache (True/None: the default one; False: none).
+    progress : callable, optional
+        Called with each :class:`BuildResult` as its FMU is done (from the thread that
+        called this function or :meth:`BuildInProgress.wait`).
     """
     recipes = CATALOGUE if catalogue is None else catalogue
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
@@ -552,27 +607,57 @@ def build_all(
 
     slots = threading.Semaphore(jobs)
     models: dict[str, ModelCode] = {}
-    with ThreadPoolExecutor(max_workers=2 * jobs + 1) as pool:
-        pending: dict[Future[BuildResult], _Task] = {}
+    pool = ThreadPoolExecutor(max_workers=2 * jobs + 1)
+    pending: dict[Future[BuildResult], _Task] = {}
 
-        def collect(block: bool) -> None:
-            ready = [f for f in pending if f.done()] if not block else \
-                list(wait(pending, return_when=FIRST_COMPLETED).done)
-            for fut in ready:
-                task = pending.pop(fut)
-                try:
-                    res = fut.result()
-                except ExportError as exc:
-                    res = failure(task.name, task.fmi_version, exc, task.t0)
-                finish(task.name, task.fmi_version, res)
+    def collect(block: bool) -> None:
+        ready = [f for f in pending if f.done()] if not block else \
+            list(wait(pending, return_when=FIRST_COMPLETED).done)
+        for fut in ready:
+            task = pending.pop(fut)
+            try:
+                res = fut.result()
+            except ExportError as exc:
+                res = failure(task.name, task.fmi_version, exc, task.t0)
+            finish(task.name, task.fmi_version, res)
 
-        def compile_and_release(task: _Task, held: ExitStack) -> BuildResult:
-            # the locks go as soon as the FMU is in place (in the compiling thread: the main
-            # thread may be waiting for another process's lock, which may wait for these)
-            with held:
-                return _compile(fmu_dir, task, cache_, slots)
+    def compile_and_release(task: _Task, held: ExitStack) -> BuildResult:
+        # the locks go as soon as the FMU is in place (in the compiling thread: the main
+        # thread may be waiting for another process's lock, which may wait for these)
+        with held:
+            return _compile(fmu_dir, task, cache_, slots)
 
-        deferred: list[_Task] = []
+    def start(task: _Task, wait_for_lock: bool) -> bool:
+        """Take the task's locks (the folder's, the cache key's), then copy it from the
+        cache or generate it and hand it to a compiling thread. False: another process
+        holds a lock (not waiting)."""
+        held = ExitStack()
+        if not _try_lock(held, _dir_lock(fmu_dir, task.name, task.fmi_version),
+                         wait_for_lock) or (cache_ is not None and not _try_lock(
+                             held, cache_.lock_path(task.key),
+                             wait_for_lock)):
+            held.close()
+            return False
+        try:
+            hit = _from_cache(fmu_dir, task, cache_)
+            if hit is not None:
+                held.close()
+                finish(task.name, task.fmi_version, hit)
+                return True
+            _generate(task, models)
+        except ExportError as exc:
+            held.close()
+            finish(task.name, task.fmi_version,
+                   failure(task.name, task.fmi_version, exc, task.t0))
+            return True
+        except BaseException:
+            held.close()
+            raise
+        pending[pool.submit(compile_and_release, task, held)] = task
+        return True
+
+    deferred: list[_Task] = []
+    try:
         todo: list[_Task] = []
         for name in order:
             for version in versions:
@@ -589,52 +674,32 @@ def build_all(
         # the models kept as MX (a root finder inside: their C is the largest and takes the
         # longest compile) are generated first, so that their compiles overlap the rest
         todo.sort(key=lambda task: task.recipe.options.expand)
-
-        def start(task: _Task, wait_for_lock: bool) -> bool:
-            """Take the task's locks (the folder's, the cache key's), then copy it from the
-            cache or generate it and hand it to a compiling thread. False: another process
-            holds a lock (not waiting)."""
-            held = ExitStack()
-            if not _try_lock(held, _dir_lock(fmu_dir, task.name, task.fmi_version),
-                             wait_for_lock) or (cache_ is not None and not _try_lock(
-                                 held, cache_.lock_path(task.key),
-                                 wait_for_lock)):
-                held.close()
-                return False
-            try:
-                hit = _from_cache(fmu_dir, task, cache_)
-                if hit is not None:
-                    held.close()
-                    finish(task.name, task.fmi_version, hit)
-                    return True
-                _generate(task, models)
-            except ExportError as exc:
-                held.close()
-                finish(task.name, task.fmi_version,
-                       failure(task.name, task.fmi_version, exc, task.t0))
-                return True
-            except BaseException:
-                held.close()
-                raise
-            pending[pool.submit(compile_and_release, task, held)] = task
-            return True
-
         for task in todo:
             if not start(task, wait_for_lock=False):
                 deferred.append(task)
             collect(block=False)
-        for task in deferred:
-            # another process is making it: wait for it (holding no lock), then take it
-            fresh = _plan(task.name, recipes, fmu_dir, task.fmi_version, model_exchange,
-                          force)
-            if isinstance(fresh, BuildResult):
-                finish(task.name, task.fmi_version, fresh)
-            else:
-                start(fresh, wait_for_lock=True)
-            collect(block=False)
-        while pending:
-            collect(block=True)
-    return [done[name, v] for name in order for v in versions]
+    except BaseException:
+        pool.shutdown(wait=True)
+        raise
+
+    def finish_build() -> list[BuildResult]:
+        try:
+            for task in deferred:
+                # another process is making it: wait for it (holding no lock), then take it
+                fresh = _plan(task.name, recipes, fmu_dir, task.fmi_version, model_exchange,
+                              force)
+                if isinstance(fresh, BuildResult):
+                    finish(task.name, task.fmi_version, fresh)
+                else:
+                    start(fresh, wait_for_lock=True)
+                collect(block=False)
+            while pending:
+                collect(block=True)
+        finally:
+            pool.shutdown(wait=True)
+        return [done[name, v] for name in order for v in versions]
+
+    return BuildInProgress(finish_build)
 
 
 def _try_lock(stack: ExitStack, lock_file: Path, block: bool) -> bool:
