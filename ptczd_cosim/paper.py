@@ -32,7 +32,14 @@ and the Jacobian error at the start and end), ``DIR/point_targets.csv``,
 (the scenario's SSD and SSV bytes, every FMU's source hash, the overrides, the package version)
 are unchanged: its metrics live in ``DIR/runs/<key>.json`` under the hash of those inputs, and
 its recorded signals (for figures) in ``DIR/runs/<key>.npz``
-(:class:`~ptczd_cosim.study.RunStore`, atomic writes).
+(:class:`~ptczd_cosim.study.RunStore`, atomic writes); a scenario's figures are reused with it
+while its signals and the code are unchanged (``DIR/figures/.stamps/``).
+
+On two cores the job is bound by the runs' CPU time, and its order keeps both cores busy: the
+FMUs Table I uses are built first; the others (the Cosserat plant's compile alone takes a core
+for a minute and a half) compile while Table I and the Monte Carlo run, which do not use them,
+and are waited for before the single runs. Every sweep of the job runs on one Dask cluster of
+``workers`` processes, and the scenarios' figures are drawn in as many processes.
 """
 
 from __future__ import annotations
@@ -333,20 +340,38 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
             from .sweep.cluster import cluster_client
 
             client = stack.enter_context(cluster_client(workers, None))
+        # Table I, then the Monte Carlo (neither uses the FMUs still compiling), then the
+        # single runs: the compiles have both to finish
         try:
             table1 = run_table1(out, models_dir, fmu_dir, t1_spec, stop_time=stop_time,
                                 workers=workers, progress=progress, client=client)
+            wall = time.perf_counter() - t_start
+            mc_rows = []
+            if monte_carlo:
+                from .montecarlo import ISOLATION_SAMPLES, run_monte_carlo
+
+                mc_rows = run_monte_carlo(
+                    out, models_dir, fmu_dir, samples=mc_samples,
+                    isolation_samples=ISOLATION_SAMPLES if mc_isolation_samples is None
+                    else mc_isolation_samples, stop_time=stop_time, workers=workers,
+                    progress=progress, client=client)
+                table = [r.csv_row() for r in mc_rows]
+                _write_csv(out / "montecarlo.csv", list(table[0]),
+                           [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
+                            for row in table])
         finally:
-            bar.open(len(later_names) - bar.count, "other FMUs (compiled while Table I ran)")
+            bar.open(len(later_names) - bar.count,
+                     "other FMUs (compiled while Table I and the Monte Carlo ran)")
             try:
                 later.wait()
             finally:
                 bar.close()
+        t_runs = time.perf_counter()
         gains = {(m.name, n): {**m.fixed, **table1.best[(m.name, n)]}
                  for m in t1_spec.methods for n in ("free", "noisy")}
         runs = paper_runs(stop_time, models_dir, gains, table1.seeds[0], point_count)
         outcomes = _execute_all(runs, models_dir, fmu_dir, store, workers, progress)
-        wall = time.perf_counter() - t_start
+        wall += time.perf_counter() - t_runs  # Table I's and the single runs' wall time
 
         cols = ["key", "scenario", "group", "status", "t_conv_design", "e0", "e_rmse", "e_max",
                 "t_conv", "jacobian_error_median", "wall_seconds", "reused", "input_hash"]
@@ -363,19 +388,6 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
                    [[o.labels["robot"], " ".join(f"{c:.6f}" for c in o.labels["target"]),
                      f"{o.e0:.6f}", o.t_conv_design, o.t_conv, o.status,
                      *(getattr(o, c) for c in est_cols)] for o in points])
-        mc_rows = []
-        if monte_carlo:
-            from .montecarlo import ISOLATION_SAMPLES, run_monte_carlo
-
-            mc_rows = run_monte_carlo(
-                out, models_dir, fmu_dir, samples=mc_samples,
-                isolation_samples=ISOLATION_SAMPLES if mc_isolation_samples is None
-                else mc_isolation_samples, stop_time=stop_time, workers=workers, progress=progress,
-                client=client)
-            table = [r.csv_row() for r in mc_rows]
-            _write_csv(out / "montecarlo.csv", list(table[0]),
-                       [[v if not isinstance(v, float) else f"{v:.6e}" for v in row.values()]
-                        for row in table])
         from .equal_time import run_equal_time
         from .equal_time_report import report_lines as equal_time_lines
 

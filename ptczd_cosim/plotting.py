@@ -5,10 +5,12 @@ a figure is drawn, with the non-interactive Agg backend."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._io import atomic_write
+from ._io import atomic_write, atomic_write_text
 from .metrics import error_norm, jacobian_error
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -124,7 +126,51 @@ def _robot_model(robot: str):
     return entry.build() if entry is not None and entry.drawn else None
 
 
+#: where a run's figures record what they were drawn from (``out/figures/.stamps/<key>.json``)
+STAMPS = ".stamps"
+
+
+@functools.lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """SHA-256 of every source file of the package and of matplotlib's version: the figures'
+    code (whatever module draws, loads or models what they show)."""
+    import hashlib
+
+    import matplotlib
+
+    h = hashlib.sha256(matplotlib.__version__.encode())
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
 def _scenario_figures(out, outcome, sc) -> list[str]:
+    """The figures of one scenario run (:func:`_draw_scenario_figures`), or the files drawn by
+    an earlier call from the same recorded signals, scenario and code, when they are all still
+    there (a rerun of the paper job reuses its finished runs, and with them their figures)."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256(Path(out, "runs", outcome.signals).read_bytes())
+    h.update(repr((outcome.key, outcome.group, outcome.t_conv_design, sc)).encode())
+    h.update(_code_digest().encode())
+    stamp, record = h.hexdigest(), Path(out, "figures", STAMPS, f"{outcome.key}.json")
+    try:
+        kept = json.loads(record.read_text())
+    except (OSError, ValueError):
+        kept = None
+    if (isinstance(kept, dict) and kept.get("stamp") == stamp
+            and isinstance(kept.get("files"), list)
+            and all(Path(out, f).is_file() for f in kept["files"])):
+        return list(kept["files"])
+    files = _draw_scenario_figures(out, outcome, sc)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(record, json.dumps({"stamp": stamp, "files": files}))
+    return files
+
+
+def _draw_scenario_figures(out, outcome, sc) -> list[str]:
     import numpy as np
 
     plt = _pyplot()

@@ -65,7 +65,7 @@ ROBOTS: Mapping[str, Robot] = MappingProxyType({r.name: r for r in (
           "tendon-driven continuum robot, piecewise constant curvature"),
     Robot("ctr", "ptczd_cosim.plants.ctr", "build_ctr", "ctr_plant",
           "concentric tube robot, torsionally rigid constant-curvature sections"),
-    # a root finder inside (MX, cannot be expanded to SX); -O1 for a shorter compile of 13 MB C;
+    # a root finder inside (MX, cannot be expanded to SX); -O1 for a shorter compile of 5.2 MB C;
     # its backbone needs a solve per shape and its actuators are the CDR's
     Robot("cdr_cosserat", "ptczd_cosim.plants.cdr_cosserat", "build_cdr_cosserat",
           "cdr_cosserat_plant", "tendon-driven continuum robot, quasi-static Cosserat rod",
