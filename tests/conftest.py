@@ -87,26 +87,18 @@ def cosserat_fmu(fmu_dir) -> Path:
     return ensure_fmu("cdr_cosserat_plant", fmu_dir, model_exchange=False).path
 
 
-#: FMUs that :func:`project_models` leaves to the tests that use them: the Cosserat CDR
-#: plant's compile takes a core for a minute and a half, and only the scenarios ``cdr_push``
-#: and ``cdr_load`` use it (the short paper study of ``tests/test_paper.py`` builds it itself,
-#: as the paper job does, while its Table I runs; other tests take :func:`cosserat_fmu`)
-BUILT_WHEN_USED = frozenset({"cdr_cosserat_plant"})
-
-
 @pytest.fixture(scope="session")
 def project_models(fmu_dir) -> Path:
     """A copy of the checkout's ``models/`` next to :func:`fmu_dir`, with every FMU its
-    systems use built but :data:`BUILT_WHEN_USED` (Co-Simulation is all they use; compiled on
-    every core, or taken from the user's build cache), so the scenarios run without writing
-    into the checkout."""
+    systems use built (Co-Simulation is all they use; compiled on every core, or taken from
+    the user's build cache), so the scenarios run without writing into the checkout."""
     from ptczd_cosim.fmu.build import build_all
     from ptczd_cosim.ssp import read_ssd
 
     models = fmu_dir.parent / "models"
     shutil.copytree(REPO / "models", models)
     names = {Path(c.source).stem for ssd in sorted(models.glob("*.ssd"))
-             for c in read_ssd(ssd).components} - BUILT_WHEN_USED
+             for c in read_ssd(ssd).components}
     build_all(sorted(names), fmu_dir, model_exchange=False)
     return models
 
