@@ -320,8 +320,9 @@ def run_paper(out_dir: str | Path, models_dir: str | Path | None = None,
                        for c in read_ssd(models_dir / f"{name}.ssd").components})
 
     # Table I's FMUs first; the others (the Cosserat plant's compile takes a minute or two on
-    # one core) compile while Table I runs, and are waited for before the runs that use them.
-    # The studies co-simulate: the Co-Simulation interface is all they need.
+    # one core) compile while Table I and the Monte Carlo run, and are waited for before the
+    # single runs, which use them. The studies co-simulate: the Co-Simulation interface is all
+    # they need.
     first = fmus_of(t1_systems)
     later_names = [name for name in fmus_of(systems) if name not in first]
     bar = _FmuBar(progress)
