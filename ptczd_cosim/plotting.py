@@ -319,8 +319,8 @@ def paper_figures(out, outcomes, scenarios, workers: int = 0,
 
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        pending = {o.key: (pool.submit(_scenario_figures, out, o, scenarios[o.scenario])
-                           if pool is not None else None) for o in shown}
+        pending = ({o.key: pool.submit(_scenario_figures, out, o, scenarios[o.scenario])
+                    for o in shown} if pool is not None else {})
         rest: dict[str, list[str]] = {}
         free = [o for o in outcomes if o.group == "table1"
                 and o.labels.get("noise") == "free" and o.signals]
@@ -337,7 +337,7 @@ def paper_figures(out, outcomes, scenarios, workers: int = 0,
             rest["t_c sweep"] = sw
         for name, draw in (extra or {}).items():
             rest[name] = draw()
-        figs = {o.key: (pending[o.key].result() if pool is not None
+        figs = {o.key: (pending[o.key].result() if pending
                         else _scenario_figures(out, o, scenarios[o.scenario])) for o in shown}
     finally:
         if pool is not None:

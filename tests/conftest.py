@@ -42,11 +42,19 @@ def pytest_configure(config) -> None:
     # xdist_group go to one worker, so that the module fixture of an expensive study (the short
     # paper job of tests/test_paper.py) is set up once, not on every worker that gets one of
     # its tests: xdist's "loadgroup", in the controller (its scheduler) and in the workers
-    # (which name the grouped tests by their group)
+    # (which name the grouped tests by their group; told by pytest_configure_node)
     if getattr(config.option, "dist", "no") == "load":
         config.option.dist = "loadgroup"
-    if hasattr(config, "workerinput"):
+    if getattr(config, "workerinput", {}).get("ptczd_loadgroup"):
         config.option.loadgroup = True
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node) -> None:
+    """(pytest-xdist, in the controller) tell a worker that the tests are distributed by group
+    (the worker parses the command line again, where the distribution is "load")."""
+    if node.config.getoption("dist") == "loadgroup":
+        node.workerinput["ptczd_loadgroup"] = True
 
 
 def pytest_unconfigure(config) -> None:
