@@ -256,7 +256,8 @@ def test_robot_holds_the_last_command_when_the_controller_goes_silent(loop, tmp_
     from ptczd_cosim.ros.side import Side
 
     ssd, binding, domain = loop
-    robot = _start("robot", loop, tmp_path / "r.npz", "--stop-time", "1")
+    # (the robot spins the last 0.3 ms before each deadline: the spinning wait's path)
+    robot = _start("robot", loop, tmp_path / "r.npz", "--stop-time", "1", "--spin", "0.0003")
     with Side(ssd, binding, "controller", stop_time=1, domain=domain) as side:
         side.initialize()
         side.deadline = time.monotonic() + PROCESS_TIMEOUT
@@ -275,6 +276,7 @@ def test_robot_holds_the_last_command_when_the_controller_goes_silent(loop, tmp_
     # (row 0 is the point before any input was set)
     np.testing.assert_array_equal(held[1:], np.tile(first[pos], (len(result) - 1, 1)))
     assert result.metadata["realtime"]["commands_late"] == WATCHDOG
+    assert result.metadata["realtime"]["spin_s"] == 0.0003
 
 
 @pytest.mark.parametrize("interrupted", ["robot", "controller"])

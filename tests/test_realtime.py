@@ -41,6 +41,36 @@ def test_deadlines_stay_on_their_grid_after_an_overrun():
     assert np.all(wakes[9:] - deadlines[9:] < oversleep)
 
 
+def test_a_spinning_wait_ends_at_its_deadline_never_before():
+    """``Pacer.wait(k, spin_ns)``: sleeps to ``spin_ns`` before the deadline, spins the rest,
+    and returns at the deadline, never before it; the spin shows as CPU time of this thread
+    (a sleep would show none), and a past deadline returns at once."""
+    period = 0.002
+    spin = 1_500_000  # 1.5 ms of each 2 ms period: enough CPU to see above the clock's reads
+    pacer = Pacer(period, monotonic_ns() + 1_000_000)
+    cpu0 = time.thread_time_ns()
+    wakes = np.array([pacer.wait(k, spin) for k in range(20)])
+    cpu = time.thread_time_ns() - cpu0
+    deadlines = np.array([pacer.deadline(k) for k in range(20)])
+    assert np.all(wakes >= deadlines)
+    # SPIN_CPU: at least half of the 20 spins (30 ms) ran on the CPU; the sleeping waits of
+    # the test above use a few microseconds each
+    assert cpu > 0.5 * 20 * spin
+    late = pacer.deadline(10)  # long past
+    before = monotonic_ns()
+    assert pacer.wait(10, spin) >= before >= late
+
+
+def test_spin_must_fit_the_period():
+    from ptczd_cosim.realtime.clock import spin_ns
+
+    assert spin_ns(0.0003, 0.001) == 300_000
+    assert spin_ns(0, 0.001) == 0
+    for bad in (-1e-4, 0.002, float("nan"), True):
+        with pytest.raises(ValueError, match="spin = .*expected 0 <= spin <= the period"):
+            spin_ns(bad, 0.001)
+
+
 def test_pacer_refuses_a_bad_period():
     with pytest.raises(ValueError, match="period = 0"):
         Pacer(0)
@@ -104,6 +134,13 @@ def test_paced_run_is_the_unpaced_run_on_the_wall_clock(lissajous_models):
     assert paced["rt.latency"][1:].min() >= 0  # never woken before a deadline
     np.testing.assert_array_equal(paced["rt.missed"][1:].astype(bool),
                                   paced["rt.compute"][1:] + paced["rt.latency"][1:] > 1e-3)
+    # spinning the last 0.3 ms of each period changes when a step runs, not what it computes
+    with Master(ssd, stop_time=stop) as m:
+        spun = run_paced(m, spin=0.0003)
+    assert spun.completed and spun.metadata["realtime"]["spin_s"] == 0.0003
+    for name in free.names:
+        np.testing.assert_array_equal(spun[name], free[name], err_msg=name)
+    assert spun["rt.latency"][1:].min() >= 0
 
 
 def test_split_run_is_the_whole_run_with_one_period_of_delay(lissajous_models):
@@ -158,3 +195,11 @@ def test_cli_run_realtime_writes_timing_and_mcap(lissajous_models, tmp_path, cap
     assert len(timing) == len(result) == 51
     np.testing.assert_array_equal([m.ros_msg.vector.x for m in timing], result["rt.latency"])
     assert main(["run", str(ssd), "--rt-priority", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--rt-priority: only with --realtime" in capsys.readouterr().err
+    assert main(["run", str(ssd), "--spin", "0.0003", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--spin: only with --realtime" in capsys.readouterr().err
+    assert main(["run", str(ssd), "--realtime", "--spin", "0.002", "--stop-time", "0.01",
+                 "--out", str(tmp_path / "x.npz"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--spin: spin = 0.002 s; expected 0 <= spin <= the period 0.001 s" in err
+    assert not (tmp_path / "x.npz").exists()

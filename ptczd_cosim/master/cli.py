@@ -84,6 +84,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rt-priority", type=int, default=None, metavar="P", nargs="?",
                         const=80, help="with --realtime: ask for SCHED_FIFO at priority P "
                         "(default 80) and locked memory; says so when the OS refuses")
+    parser.add_argument("--spin", type=float, default=None, metavar="SECONDS",
+                        help="with --realtime: spin on the clock for the last SECONDS before "
+                        "each deadline instead of sleeping (at most the step; e.g. 0.0003 on "
+                        "a virtual machine, docs/guide/robot.rst)")
     parser.add_argument("--mcap", type=Path, default=None,
                         help="also write the result as an MCAP file with ROS 2 encodings, "
                         "topics as the binding --dds declares them")
@@ -141,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_file(args.out, (".csv", ".npz"))
     if args.rt_priority is not None and not args.realtime:
         raise InputError("--rt-priority: only with --realtime")
+    if args.spin is not None and not args.realtime:
+        raise InputError("--spin: only with --realtime")
     if args.mcap is not None and args.dds is None:
         raise InputError("--mcap: needs --dds BINDING.toml (the topics and their fields)")
     mcap = None if args.mcap is None else check_output_file(args.mcap, (".mcap",))
@@ -156,12 +162,17 @@ def run(args: argparse.Namespace) -> int:
         fast=fast,
     )
     if args.realtime:
-        from ..realtime.clock import PeriodLog
+        from ..realtime.clock import PeriodLog, spin_ns
         from ..realtime.paced import run_paced
         from .simulation import Master
 
+        spin = 0.0 if args.spin is None else args.spin
         with Master(args.system, stop_time=args.stop_time, step=args.step, **options) as m:
-            result = run_paced(m, params, rt_priority=args.rt_priority)
+            try:
+                spin_ns(spin, m.options.step)
+            except ValueError as exc:
+                raise InputError(f"--spin: {exc}") from None
+            result = run_paced(m, params, rt_priority=args.rt_priority, spin=spin)
         rt = result.metadata["realtime"]
         print(f"ptczd-cosim run: {PeriodLog.describe(rt)}; {rt['rt']}", file=sys.stderr)
     else:

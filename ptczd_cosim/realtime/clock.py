@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["Pacer", "PeriodLog", "RtPriority", "request_rt_priority", "monotonic_ns", "gc_held",
-           "raise_thread_priority"]
+           "raise_thread_priority", "spin_ns"]
 
 _CLOCK_MONOTONIC = 1
 _TIMER_ABSTIME = 1
@@ -33,6 +33,16 @@ _MCL_CURRENT, _MCL_FUTURE = 1, 2
 
 #: the monotonic clock in ns (the clock of :class:`Pacer`)
 monotonic_ns = time.monotonic_ns
+
+
+
+def spin_ns(spin: float, period: float) -> int:
+    """The spin before each deadline (:meth:`Pacer.wait`) of ``spin`` s in ns; ValueError
+    unless ``0 <= spin <= period``."""
+    if not (isinstance(spin, int | float) and not isinstance(spin, bool)
+            and 0 <= spin <= period):
+        raise ValueError(f"spin = {spin!r} s; expected 0 <= spin <= the period {period:g} s")
+    return int(round(spin * 1e9))
 
 
 class _Timespec(ctypes.Structure):
@@ -78,19 +88,30 @@ class Pacer:
         """Deadline of period ``k`` in ns (an integer grid: no accumulated rounding)."""
         return self.start_ns + k * self.period_ns
 
-    def wait(self, k: int) -> int:
+    def wait(self, k: int, spin_ns: int = 0) -> int:
         """Sleep until the deadline of period ``k`` (at once if it has passed); the wake time
-        in ns."""
+        in ns.
+
+        With ``spin_ns > 0`` it sleeps until ``spin_ns`` before the deadline and spins on the
+        clock for the rest, so that the wake-up latency of the sleep (the kernel's timer and
+        scheduler, on a virtual machine also its host's) is paid before the deadline; the spin
+        costs that part of each period's CPU. It still never returns before the deadline.
+        """
         target = self.deadline(k)
-        ts = self._ts
-        ts.tv_sec, ts.tv_nsec = divmod(target, 1_000_000_000)
-        while True:
-            rc = self._sleep(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(ts), None)
-            if rc != 4:  # EINTR: a signal handler ran; sleep on to the same deadline
-                break
-            if monotonic_ns() >= target:
-                break
-        return monotonic_ns()
+        sleep_to = target - max(0, int(spin_ns))
+        if monotonic_ns() < sleep_to:
+            ts = self._ts
+            ts.tv_sec, ts.tv_nsec = divmod(sleep_to, 1_000_000_000)
+            while True:
+                rc = self._sleep(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(ts), None)
+                if rc != 4:  # EINTR: a signal handler ran; sleep on to the same time
+                    break
+                if monotonic_ns() >= sleep_to:
+                    break
+        now = monotonic_ns()
+        while now < target:
+            now = monotonic_ns()
+        return now
 
 
 class PeriodLog:

@@ -21,7 +21,15 @@ import numpy as np
 
 from ..master.simulation import Master
 from ..results import SimulationResult
-from .clock import Pacer, PeriodLog, RtPriority, gc_held, monotonic_ns, request_rt_priority
+from .clock import (
+    Pacer,
+    PeriodLog,
+    RtPriority,
+    gc_held,
+    monotonic_ns,
+    request_rt_priority,
+    spin_ns,
+)
 
 __all__ = ["run_paced", "with_timing", "interrupt_flag", "TIMING_COLUMNS"]
 
@@ -90,7 +98,7 @@ def with_timing(result: SimulationResult, log: PeriodLog, extra: Mapping[str, ob
 
 def run_paced(master: Master, parameters: Mapping[str, float] | None = None,
               stop_time: float | None = None, *, rt_priority: int | None = None,
-              lead: float = 0.01) -> SimulationResult:
+              lead: float = 0.01, spin: float = 0.0) -> SimulationResult:
     """One run of ``master`` paced in real time (one communication step per period).
 
     Parameters
@@ -104,6 +112,9 @@ def run_paced(master: Master, parameters: Mapping[str, float] | None = None,
         what the OS refused is in ``metadata["realtime"]["rt"]``.
     lead : float
         Seconds between the end of initialisation and the first deadline.
+    spin : float
+        Seconds before each deadline spent spinning on the clock instead of sleeping
+        (:meth:`~.clock.Pacer.wait`; 0: sleep to the deadline); at most the period.
 
     Returns
     -------
@@ -111,6 +122,7 @@ def run_paced(master: Master, parameters: Mapping[str, float] | None = None,
         As :meth:`Master.run`; stopped (reason ``interrupted``) after SIGINT/SIGTERM, with every
         completed point.
     """
+    spin_at = spin_ns(spin, master.options.step)
     rt: RtPriority | None = None if rt_priority is None else request_rt_priority(rt_priority)
     if master.initialize(parameters, stop_time) is not None:
         return master.result()
@@ -121,7 +133,7 @@ def run_paced(master: Master, parameters: Mapping[str, float] | None = None,
         pacer = Pacer(h, monotonic_ns() + int(lead * 1e9))
         for k in range(n):
             deadline = pacer.deadline(k)
-            wake = pacer.wait(k)
+            wake = pacer.wait(k, spin_at)
             if stop:
                 break
             ok = master.step()
@@ -129,7 +141,8 @@ def run_paced(master: Master, parameters: Mapping[str, float] | None = None,
             if not ok:
                 break
     result = master.result()
-    extra = {"rt": "not requested" if rt is None else rt.describe(), "engine": master.engine}
+    extra = {"rt": "not requested" if rt is None else rt.describe(), "engine": master.engine,
+             "spin_s": spin_at / 1e9}
     if stop and not master.done:
         result = dataclasses.replace(
             result, status="stopped", stop_time=master.time,

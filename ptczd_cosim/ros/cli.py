@@ -41,6 +41,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     register_common(parser, "robot")
     parser.add_argument("--lockstep", action="store_true",
                         help="wait for each period's command instead of pacing in real time")
+    parser.add_argument("--spin", type=float, default=0.0, metavar="SECONDS",
+                        help="spin on the clock for the last SECONDS before each deadline "
+                        "instead of sleeping (at most the step; e.g. 0.0003 on a virtual "
+                        "machine, docs/guide/robot.rst)")
 
 
 def run_side(args: argparse.Namespace, side: str) -> int:
@@ -61,7 +65,7 @@ def run_side(args: argparse.Namespace, side: str) -> int:
 
         result = run_robot(args.system, args.dds, stop_time=args.stop_time, domain=args.domain,
                            parameters=params, rt_priority=args.rt_priority,
-                           realtime=not args.lockstep)
+                           realtime=not args.lockstep, spin=args.spin)
     else:
         from .controller import run_controller
 

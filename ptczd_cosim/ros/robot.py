@@ -29,6 +29,7 @@ from ..realtime.clock import (
     monotonic_ns,
     raise_thread_priority,
     request_rt_priority,
+    spin_ns,
 )
 from ..realtime.paced import interrupt_flag, with_timing
 from ..results import SimulationResult
@@ -41,7 +42,8 @@ __all__ = ["run_robot"]
 def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
               stop_time: float | None = None, domain: int | None = None,
               parameters: Mapping[str, float] | None = None, rt_priority: int | None = None,
-              lead: float = 0.05, realtime: bool = True) -> SimulationResult:
+              lead: float = 0.05, realtime: bool = True,
+              spin: float = 0.0) -> SimulationResult:
     """Run the robot side of ``system`` paced in real time over DDS.
 
     Parameters
@@ -56,6 +58,10 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
         Pace the periods (True); False: lockstep, each period waits for its command (up to the
         watchdog), as fast as the two ends go. Lockstep gives the numbers of
         :func:`~ptczd_cosim.realtime.split.run_split` bit for bit.
+    spin : float
+        Seconds before each deadline spent spinning on the clock instead of sleeping
+        (:meth:`~ptczd_cosim.realtime.Pacer.wait`; 0: sleep to the deadline); at most the
+        system's step.
 
     Returns
     -------
@@ -69,6 +75,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
     with Side(system, binding, "robot", stop_time=stop_time, domain=domain,
               parameters=parameters) as side, interrupt_flag() as stop, gc_held():
         side.initialize()
+        spin_at = spin_ns(spin, side.h)
         raise_thread_priority(rt, 10)  # over the DDS threads (created at rt's level)
         part, inbox, b = side.part, side.inbox, side.binding
         n, h_ns = side.n_steps, side.h_ns
@@ -97,7 +104,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
             n_done = 0
             for k in range(n):
                 deadline = pacer.deadline(k) if realtime else monotonic_ns()
-                wake = pacer.wait(k) if realtime else deadline
+                wake = pacer.wait(k, spin_at) if realtime else deadline
                 if stop:
                     out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
                     break
@@ -146,7 +153,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
         side.node.close()  # at once: the controller sees the writers leave
         out.facts = {"rt": "not requested" if rt is None else rt.describe(),
                      "side": "robot", "domain": side.node.domain,
-                     "paced": bool(realtime),
+                     "paced": bool(realtime), "spin_s": spin_at / 1e9,
                      "commands_late": int(late[:n_done].sum()),
                      "loop_misses": int((late[:n_done] | log.missed[:n_done]).sum()),
                      "topics": inbox.report(), "rejected": inbox.errors}
