@@ -9,6 +9,8 @@ import casadi as ca
 import control
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ptczd_cosim.blocks.sensor import (
     LCG_MODULUS,
@@ -49,6 +51,17 @@ def test_lcg_is_exact_and_meets_the_park_miller_check():
         v_int = _int_lcg(v_int)
         assert v_double == v_int
     assert v_int == PARK_MILLER_CHECK
+
+
+@settings(max_examples=2000, deadline=None)
+@given(st.integers(min_value=1, max_value=2147483646))
+def test_lcg_step_is_the_integer_remainder_everywhere(seed):
+    """Over the generator's whole state range, and at its ends, one step is Python's exact
+    integer ``(16807 s) mod (2^31 - 1)`` and ``fmod``'s double (the form the FMUs used before)."""
+    s = ca.SX.sym("s")
+    step = ca.Function("step", [s], [lcg_next(s)])
+    for v in (seed, 1, 2147483646, 127773, 127773 * 16807 % 2147483647):
+        assert float(step(float(v))) == _int_lcg(v) == math.fmod(16807.0 * v, 2147483647.0)
 
 
 def test_block_state_carries_the_generator():

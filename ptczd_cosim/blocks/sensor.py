@@ -7,9 +7,9 @@ noise. This block models both:
 * **Noise.** CasADi has no random numbers, so the block carries its own generator in its state:
   the Park–Miller "minimal standard" Lehmer generator ``s <- 16807 s mod (2^31 - 1)``
   (Park and Miller, Commun. ACM 31(10):1192–1201, 1988). Every product is below 2^53, so
-  ``fmod`` of doubles computes it exactly, and the FMU, CasADi and a Python integer reference
-  give the same sequence bit for bit. Ten uniforms per step become nine standard normals by the
-  Box–Muller transform. The standard deviation may vary slowly in time:
+  the remainder is computed exactly in doubles (:func:`lcg_next`), and the FMU, CasADi and a
+  Python integer reference give the same sequence bit for bit. Ten uniforms per step become
+  nine standard normals by the Box–Muller transform. The standard deviation may vary slowly in time:
   ``sigma(t) = sigma (1 + depth sin(omega_mod t))`` ("time-varying noise").
 * **Differentiators.** With ``differentiator = 1`` the rate and acceleration outputs come from
   a critically damped third-order low-pass filter of the *measured* position (triple pole at
@@ -100,8 +100,16 @@ class SensorParams:
 
 
 def lcg_next(s):
-    """One Park–Miller step ``16807 s mod (2^31 - 1)`` (exact in doubles; any CasADi type)."""
-    return ca.fmod(LCG_MULTIPLIER * s, LCG_MODULUS)
+    """One Park–Miller step ``16807 s mod (2^31 - 1)`` (exact in doubles; any CasADi type).
+
+    For an integer ``0 <= s < m = 2^31 - 1``, ``x = 16807 s`` and ``q m`` are integers below
+    2^53, so ``x - q m`` is exact, and ``q = floor(x / m)`` is the true quotient: ``x / m`` is
+    at least ``1 / m`` (about 2^-31) from the next integer up, while the rounding of a quotient
+    below 2^15 moves it by at most 2^-39. So this is the value ``fmod(x, m)`` gives, bit for
+    bit, without glibc's fmod, whose bit-by-bit reduction was 8 % of a Monte Carlo run's CPU.
+    """
+    x = LCG_MULTIPLIER * s
+    return x - ca.floor(x / LCG_MODULUS) * LCG_MODULUS
 
 
 def standard_normals(s):
