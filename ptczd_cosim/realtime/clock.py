@@ -35,7 +35,6 @@ _MCL_CURRENT, _MCL_FUTURE = 1, 2
 monotonic_ns = time.monotonic_ns
 
 
-
 def spin_ns(spin: float, period: float) -> int:
     """The spin before each deadline (:meth:`Pacer.wait`) of ``spin`` s in ns; ValueError
     unless ``0 <= spin <= period``."""
