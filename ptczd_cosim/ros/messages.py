@@ -163,6 +163,7 @@ class FieldRef:
 
 _HEAD = struct.Struct("<4siII")  # encapsulation, stamp.sec, stamp.nanosec, len(frame_id)
 _U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
 
 
 class Codec:
@@ -225,13 +226,13 @@ class Codec:
                 off += self.lengths[s]
             self._order = np.array([offsets[f.field] + f.index for f in self.fields],
                                    dtype=np.intp)
-            self._flat = np.zeros(off)
-            self._names_blob = b"".join(self._string(x, 0)[1] for x in self.names)
         else:
             sub = sorted({k.split(".")[0] for k in kinds})
             order = {f"{sub[0]}.{c}": i for i, c in enumerate("xyz")}
             self._order = np.array([order[f.field] for f in self.fields], dtype=np.intp)
-            self._flat = np.zeros(3)
+        #: a sample stamped 0 with every value 0, and where each value goes in it
+        self.template, self.offsets = self._layout()
+        self._slots = (self.offsets - 4) // 8
 
     # ------------------------------------------------------------------ encoding
     @staticmethod
@@ -243,37 +244,48 @@ class Codec:
         blob = b"\x00" * pad + _U32.pack(len(raw) + 1) + raw + b"\x00"
         return pos + len(blob), blob
 
+    def _layout(self) -> tuple[bytes, np.ndarray]:
+        """The bytes of a sample stamped 0 with every value 0, and the byte offset of each
+        value (in the order of ``fields``) in them: :meth:`encode` writes the stamp and the
+        values into a copy, and so does the DDS loop's C side (:mod:`ptczd_cosim.ros.fastloop`)."""
+        frame = self._frame
+        head = _HEAD.pack(CDR_LE, 0, 0, len(frame) + 1) + frame + b"\x00"
+        pos = len(head) - 4  # CDR alignment is relative to the data after the encapsulation
+        if not self.sequence:
+            pad = -pos % 8
+            flat = [4 + pos + pad + 8 * c for c in range(3)]
+            data = head + b"\x00" * (pad + 24)
+        else:
+            parts = [head]
+            pad = -pos % 4
+            parts.append(b"\x00" * pad + _U32.pack(len(self.names)))
+            pos += pad + 4
+            for name in self.names:  # each name aligned at its own position
+                pos, blob = self._string(name, pos)
+                parts.append(blob)
+            flat = []
+            for s in self.seq_names:
+                n = self.lengths[s]
+                pad = -pos % 4
+                parts.append(b"\x00" * pad + _U32.pack(n))
+                pos += pad + 4
+                if n:
+                    pad = -pos % 8
+                    parts.append(b"\x00" * (pad + 8 * n))
+                    flat += [4 + pos + pad + 8 * i for i in range(n)]
+                    pos += pad + 8 * n
+            data = b"".join(parts)
+        return data, np.array([flat[i] for i in self._order], dtype=np.intp)
+
     def encode(self, stamp_ns: int, values: np.ndarray) -> bytes:
         """The CDR bytes of a sample stamped ``stamp_ns`` (ns) with ``values``."""
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        flat = self._flat
-        flat[self._order] = values
-        frame = self._frame
-        head = _HEAD.pack(CDR_LE, sec, nsec, len(frame) + 1) + frame + b"\x00"
-        pos = len(head) - 4
-        if not self.sequence:
-            pad = -pos % 8
-            return head + b"\x00" * pad + flat.tobytes()
-        parts = [head]
-        pad = -pos % 4
-        parts.append(b"\x00" * pad + _U32.pack(len(self.names)))
-        pos += pad + 4
-        # the names: recomputed for their alignment at this position
-        for name in self.names:
-            pos, blob = self._string(name, pos)
-            parts.append(blob)
-        off = 0
-        for s in self.seq_names:
-            n = self.lengths[s]
-            pad = -pos % 4
-            parts.append(b"\x00" * pad + _U32.pack(n))
-            pos += pad + 4
-            if n:
-                pad = -pos % 8
-                parts.append(b"\x00" * pad + flat[off:off + n].tobytes())
-                pos += pad + 8 * n
-                off += n
-        return b"".join(parts)
+        buf = bytearray(self.template)
+        _STAMP.pack_into(buf, 4, sec, nsec)
+        # every value sits at 4 + a multiple of 8: one float64 view from byte 4
+        view = np.frombuffer(buf, dtype="<f8", count=(len(buf) - 4) // 8, offset=4)
+        view[self._slots] = values
+        return bytes(buf)
 
     # ------------------------------------------------------------------ decoding
     def decode(self, data: bytes) -> tuple[int, np.ndarray]:
