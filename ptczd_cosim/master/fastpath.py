@@ -34,6 +34,7 @@ from .options import RunSetup
 __all__ = [
     "build_library",
     "build_runner",
+    "runner_function",
     "compiler_available",
     "want_fast",
     "FastRunner",
@@ -196,6 +197,12 @@ def _library() -> ctypes.CDLL:
 def _adapter_library() -> ctypes.CDLL:
     """The FMI 3.0 adapter (compiled once, cached like the runner; loaded for the process)."""
     return ctypes.CDLL(str(build_library(ADAPTER_SOURCE, "fmi3_adapter")))
+
+
+def runner_function() -> int:
+    """The address of ``ptczd_master_run`` (``int (pt_runner *, long long j_begin, long long
+    j_end, long long n_steps)``), for C code that steps a :class:`FastRunner`."""
+    return ctypes.cast(_library().ptczd_master_run, ctypes.c_void_p).value
 
 
 def _adapter() -> dict[str, int]:

@@ -434,7 +434,12 @@ class Master:
             raise ValueError(
                 f"communication point {j_end}; expected {self._j + 1} .. {self._n_steps}"
             )
-        stopped = self._runner.run(self._j, j_end, self._n_steps)
+        return self.ran(j_end, self._runner.run(self._j, j_end, self._n_steps))
+
+    def ran(self, j_end: int, stopped: bool) -> bool:
+        """Take note that the engine ran to point ``j_end`` (or stopped there, ``stopped``),
+        called by :meth:`step` and by C code that steps the compiled runner itself
+        (:meth:`compiled_runner`); False if the run stopped."""
         self._n_rows = self._runner.n_rows
         if stopped:
             self._stopped()
@@ -444,6 +449,21 @@ class Master:
         if self._j == self._n_steps:
             self._free_runner()
         return True
+
+    def compiled_runner(self):
+        """The running compiled engine, for C code that steps it without Python in between:
+        a :class:`~.fastpath.FastRunner` whose ``struct`` goes to ``ptczd_master_run``
+        (:func:`~.fastpath.runner_function`). After stepping it, call :meth:`ran`.
+
+        Raises
+        ------
+        SimulationError
+            Without a run going on in the compiled engine (``fast=False`` or no compiler).
+        """
+        if not isinstance(self._runner, FastRunner):
+            raise SimulationError("no run is going on in the compiled engine (initialize() "
+                                  "first, with fast=True or 'auto' and a C compiler)")
+        return self._runner
 
     def slot_values(self, slots: np.ndarray) -> np.ndarray:
         """The current values of the plan's slots ``slots`` (indices of

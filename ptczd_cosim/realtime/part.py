@@ -142,6 +142,7 @@ class Part:
     def _bind(self) -> None:
         m = self.master
         by_name = {inst.name: inst for inst in m.instances}
+        index = {inst.name: i for i, inst in enumerate(m.instances)}
         groups: dict[str, list[tuple[int, int]]] = {}
         for pos, name in enumerate(self.input_names):
             comp, _, var = name.partition(".")
@@ -149,6 +150,11 @@ class Part:
             if v.causality != "input":
                 raise SystemInputError(f"{name}: causality {v.causality!r}; expected an input")
             groups.setdefault(comp, []).append((pos, v.value_reference))
+        #: per component with inputs: (its index in the master's instances, value references,
+        #: positions in the input vector)
+        self.input_groups = [(index[comp], np.array([r for _, r in items], dtype=np.uint32),
+                              np.array([p for p, _ in items], dtype=np.intp))
+                             for comp, items in groups.items()]
         self._setters = []
         for comp, items in groups.items():
             inst = by_name[comp]
@@ -192,6 +198,11 @@ class Part:
             status = set_real(comp, vr, n, buf)
             if status > 1:  # worse than fmi2Warning
                 raise FmiCallError(f"{name}: setting {n} inputs failed (status {status})")
+
+    @property
+    def output_slots(self) -> np.ndarray:
+        """The plan's slots of ``outputs`` (indices into the running engine's values)."""
+        return self._out_slots
 
     def outputs(self) -> np.ndarray:
         """The part's outputs (in the order of ``outputs``) at the current point."""
