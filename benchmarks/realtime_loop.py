@@ -16,8 +16,10 @@ sample arrives in its period). Printed, side by side:
   ``t_k`` not in when period ``k`` began: the robot held the previous one); the periods of a
   loop that stopped early (watchdog, divergence) count as missed;
 * ``p99_latency_us``: the 99th percentile, over the controller's steps, of the time from the
-  arrival of the tip sample (``rt/tip``, the first topic the robot publishes in a period) to
-  the publication of the command computed from it;
+  tip sample's source timestamp (``rt/tip``, the first topic the robot publishes in a period:
+  the robot's write, on the CLOCK_REALTIME both processes share) to the publication of the
+  command computed from it. It holds the transport and the controller's wake-up, so it bounds
+  the time from the tip's arrival to the command's publication from above;
 * ``e_rmse_ratio``: the tracking e_RMSE after t_c (task time from ``t_control``) of the DDS loop
   over that of the one-period-delay co-simulation (``nan`` when the loop stopped before the
   steady state).
@@ -152,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"robot: {periods} periods, {r['misses']} overran, {r['commands_late']} without "
           f"their command; {r['rt']}")
     print(f"controller: {c['periods']} steps, {c['periods_without_samples']} periods without "
-          f"samples; tip arrival -> set complete p50 {c['latency_p50_us']:.0f} / p99 "
+          f"samples; tip taken -> set complete p50 {c['latency_p50_us']:.0f} / p99 "
           f"{c['latency_p99_us']:.0f} us, set -> command published p50 "
           f"{c['compute_p50_us']:.0f} / p99 {c['compute_p99_us']:.0f} us, DDS transport "
           f"(source timestamp to taken) p50 {c['transport_p50_us']:.0f} us; {c['rt']}")
@@ -161,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tracking e_RMSE after t_c: DDS loop {e_loop:.3e} m, one-period-delay "
           f"co-simulation {e_ref:.3e} m ({ended})")
     print(f"misses={misses:.5f}")
-    print(f"p99_latency_us={c['response_p99_us']:.1f}")
+    print(f"p99_latency_us={c['written_to_published_p99_us']:.1f}")
     print(f"e_rmse_ratio={e_loop / e_ref:.4f}")
     return 0 if complete else 1
 

@@ -109,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     robot, controller = (SimulationResult.from_npz(outs[s]) for s in ("robot", "controller"))
     e_loop, e_ref = e_rmse(robot, controller, info), e_rmse(*reference, info)
     rt = controller.metadata["realtime"]
-    print(f"tip arrival to command publication: p50 {rt['response_p50_us']:.0f} / p99 "
-          f"{rt['response_p99_us']:.0f} us; robot periods without their command: "
+    print(f"tip written to command published: p50 {rt['written_to_published_p50_us']:.0f} / "
+          f"p99 {rt['written_to_published_p99_us']:.0f} us; robot periods without their "
+          "command: "
           f"{robot.metadata['realtime']['commands_late']}")
     print(f"tracking e_RMSE: DDS loop {e_loop:.3e} m, co-simulation with one period of delay "
           f"{e_ref:.3e} m (ratio {e_loop / e_ref:.3f})")

@@ -121,6 +121,10 @@ def test_lockstep_loop_is_the_split_cosimulation(loop, tmp_path):
             np.testing.assert_array_equal(got[name], ref[name], err_msg=f"{path}: {name}")
     counts = SimulationResult.from_npz(tmp_path / "r.npz").metadata["realtime"]["topics"]
     assert counts["rt/joint_commands"]["used"] == 300
+    # the tip's source timestamp (the robot's write, read by the C side from DDS's sample
+    # info) comes before the controller took it: from it to the command is the longer time
+    rt = SimulationResult.from_npz(tmp_path / "c.npz").metadata["realtime"]
+    assert 0 < rt["response_p50_us"] <= rt["written_to_published_p50_us"] < 1e6, rt
     assert {k: v for k, v in counts["rt/joint_commands"].items()
             if k not in ("received", "used")} == dict.fromkeys(
         ("duplicate", "late", "skipped", "malformed"), 0)

@@ -69,6 +69,12 @@ def test_spin_must_fit_the_period():
     for bad in (-1e-4, 0.002, float("nan"), True):
         with pytest.raises(ValueError, match="spin = .*expected 0 <= spin <= the period"):
             spin_ns(bad, 0.001)
+    from ptczd_cosim.realtime.clock import within_period_ns
+
+    assert within_period_ns("command_wait", 0.0005, 0.001) == 500_000
+    with pytest.raises(ValueError, match=r"command_wait = 0\.003 s; expected 0 <= "
+                       r"command_wait <= the period 0\.001 s"):
+        within_period_ns("command_wait", 0.003, 0.001)
 
 
 def test_pacer_refuses_a_bad_period():

@@ -38,10 +38,16 @@ monotonic_ns = time.monotonic_ns
 def spin_ns(spin: float, period: float) -> int:
     """The spin before each deadline (:meth:`Pacer.wait`) of ``spin`` s in ns; ValueError
     unless ``0 <= spin <= period``."""
-    if not (isinstance(spin, int | float) and not isinstance(spin, bool)
-            and 0 <= spin <= period):
-        raise ValueError(f"spin = {spin!r} s; expected 0 <= spin <= the period {period:g} s")
-    return int(round(spin * 1e9))
+    return within_period_ns("spin", spin, period)
+
+
+def within_period_ns(name: str, value: float, period: float) -> int:
+    """``value`` s in ns; ValueError naming ``name`` unless ``0 <= value <= period``."""
+    if not (isinstance(value, int | float) and not isinstance(value, bool)
+            and 0 <= value <= period):
+        raise ValueError(f"{name} = {value!r} s; expected 0 <= {name} <= the period "
+                         f"{period:g} s")
+    return int(round(value * 1e9))
 
 
 class _Timespec(ctypes.Structure):
@@ -208,11 +214,12 @@ class RtPriority:
 
 def raise_thread_priority(rt: RtPriority | None, above: int) -> None:
     """Put the calling thread ``above`` levels over the priority ``rt`` obtained (the loop's
-    thread over the helper threads, e.g. DDS's receive threads, created at ``rt``'s level)."""
+    thread over the helper threads, e.g. DDS's receive threads, created at ``rt``'s level;
+    negative: below them), within 1 .. 99."""
     if rt is not None and rt.fifo:
         with contextlib.suppress(OSError):
             os.sched_setscheduler(0, os.SCHED_FIFO,
-                                  os.sched_param(min(99, rt.priority + int(above))))
+                                  os.sched_param(max(1, min(99, rt.priority + int(above)))))
 
 
 def request_rt_priority(priority: int = 80) -> RtPriority:

@@ -45,6 +45,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="spin on the clock for the last SECONDS before each deadline "
                         "instead of sleeping (at most the step; e.g. 0.0003 on a virtual "
                         "machine, docs/guide/robot.rst)")
+    parser.add_argument("--command-wait", type=float, default=None, metavar="SECONDS",
+                        help="wait up to SECONDS after each deadline for the period's command "
+                        "when it is not in yet (default: half the step; at most the step)")
 
 
 def run_side(args: argparse.Namespace, side: str) -> int:
@@ -65,13 +68,14 @@ def run_side(args: argparse.Namespace, side: str) -> int:
 
         result = run_robot(args.system, args.dds, stop_time=args.stop_time, domain=args.domain,
                            parameters=params, rt_priority=args.rt_priority,
-                           realtime=not args.lockstep, spin=args.spin)
+                           realtime=not args.lockstep, spin=args.spin,
+                           command_wait=args.command_wait)
     else:
         from .controller import run_controller
 
         result = run_controller(args.system, args.dds, stop_time=args.stop_time,
                                 domain=args.domain, parameters=params,
-                                rt_priority=args.rt_priority)
+                                rt_priority=args.rt_priority, set_spin=args.set_spin)
     from .recording import write_run
 
     target = write_run(result, out, mcap, args.system, args.dds)
@@ -79,8 +83,11 @@ def run_side(args: argparse.Namespace, side: str) -> int:
     prog = f"ptczd-cosim {side}"
     print(f"{prog}: {PeriodLog.describe(rt)}; {rt['rt']}", file=sys.stderr)
     if side == "controller":
-        print(f"{prog}: tip arrival to command publication p50 {rt['response_p50_us']:.0f} / "
-              f"p99 {rt['response_p99_us']:.0f} / max {rt['response_max_us']:.0f} us; "
+        print(f"{prog}: tip written to command published p50 "
+              f"{rt['written_to_published_p50_us']:.0f} / p99 "
+              f"{rt['written_to_published_p99_us']:.0f} / max "
+              f"{rt['written_to_published_max_us']:.0f} us (tip taken to command published "
+              f"p50 {rt['response_p50_us']:.0f} / p99 {rt['response_p99_us']:.0f} us); "
               f"{rt['periods_without_samples']} periods without samples", file=sys.stderr)
     else:
         print(f"{prog}: {rt['commands_late']} periods without their command", file=sys.stderr)

@@ -12,9 +12,14 @@ both ends stay on one clock. It publishes its command at ``t0`` before the robot
 Per set it records, from the arrival of the first subscribed topic's sample (the tip; the time
 the controller took it, idle in its wait set until then): the wait for the rest of the set
 (``latency_*`` of the summary), the compute time from the complete set to the command's
-publication (``compute_*``), their sum (``response_*``: the tip's arrival to the command's
-publication) and whether that exceeded one period (``misses``: the command would miss the
-robot's next period).
+publication (``compute_*``), their sum (``response_*``: the tip taken to the command
+published) and whether that exceeded one period (``misses``: the command would miss the
+robot's next period). ``written_to_published_*`` is measured from the tip's source timestamp
+(the robot's write, on the CLOCK_REALTIME both processes share) to the command's publication:
+it holds the transport and the controller's own wake-up too, so it bounds the time from the
+tip's arrival to the command's publication from above whatever the threads' order (the
+controller's thread runs below its DDS receive threads, so it may take the tip after the rest
+of the set was delivered).
 
 Faults: ``watchdog_periods`` periods without a sample and the controller holds its last command
 (it publishes none) and ends with an error naming the time of the last sample; when the robot
@@ -35,10 +40,12 @@ from ..realtime.clock import (
     monotonic_ns,
     raise_thread_priority,
     request_rt_priority,
+    within_period_ns,
 )
 from ..realtime.paced import interrupt_flag
 from ..results import SimulationResult
 from .config import DdsBinding
+from .inbox import SILENT, STOPPED, WAITED
 from .robot import finish
 from .side import LoopOutcome, Side
 
@@ -48,7 +55,8 @@ __all__ = ["run_controller"]
 def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
                    stop_time: float | None = None, domain: int | None = None,
                    parameters: Mapping[str, float] | None = None,
-                   rt_priority: int | None = None) -> SimulationResult:
+                   rt_priority: int | None = None,
+                   set_spin: float | None = None) -> SimulationResult:
     """Run the controller side of ``system`` over DDS until the stop time, a fault or a
     signal.
 
@@ -58,12 +66,18 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         As for :class:`~.side.Side`.
     rt_priority : int, optional
         Ask for ``SCHED_FIFO`` at this priority and locked memory.
+    set_spin : float, optional
+        Seconds after a sample's arrival during which the loop takes again at once instead of
+        sleeping in its wait set, while the rest of a set comes in (default: 0.3 of the step;
+        0: always sleep), at most the step. With a spin the loop's thread runs 5 levels below
+        its DDS receive threads, so that they preempt it to deliver; without, 5 above.
 
     Returns
     -------
     SimulationResult
         The controller components' result with ``metadata["realtime"]``: the latency summary
-        (``latency_*``: tip arrival to command publication; ``compute_*``), the DDS counters,
+        (``latency_*``: tip taken to set complete; ``compute_*``; ``response_*``;
+        ``written_to_published_*``), the DDS counters,
         ``periods_without_samples`` and the watchdog's facts; ``stopped`` with the reason when
         the loop did not reach the stop time.
     """
@@ -72,13 +86,16 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
     with Side(system, binding, "controller", stop_time=stop_time, domain=domain,
               parameters=parameters) as side, interrupt_flag() as stop, gc_held():
         side.initialize()
-        raise_thread_priority(rt, 5)  # over the DDS threads (created at rt's level)
+        set_spin_ns = within_period_ns("set_spin", 0.3 * side.h if set_spin is None
+                                       else set_spin, side.h)
+        # the DDS threads were created at rt's level: a spinning loop below them, else above
+        raise_thread_priority(rt, -5 if set_spin_ns else 5)
         part, inbox, b = side.part, side.inbox, side.binding
         n, h_ns = side.n_steps, side.h_ns
-        u = np.zeros(len(part.input_names))
         log = PeriodLog(n, side.h)
         transport = np.zeros(n, dtype=np.int64)
         response = np.zeros(n, dtype=np.int64)
+        from_written = np.zeros(n, dtype=np.int64)
         watchdog_ns = b.watchdog_periods * h_ns
         gap = 0  # periods stepped without their samples
         detected_after_ns = None
@@ -95,53 +112,36 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
                 if stop:
                     out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
                     break
-                inbox.poll()
-                stamp = inbox.complete()
-                if stamp is None:
-                    silent_ns = monotonic_ns() - inbox.last_arrival_ns
-                    if silent_ns > watchdog_ns or not side.node.wait(
-                            min(h_ns, watchdog_ns - silent_ns + 1)):
-                        if side.node.peer_left():  # gone, not silent
-                            out.status = "stopped"
-                            out.reason = (f"the robot left at t = "
-                                          f"{side.t0 + part.point * side.h:g} s (its writers "
-                                          "and readers disappeared)")
-                            break
-                        if silent_ns > watchdog_ns:
-                            detected_after_ns = silent_ns
-                            out.status = "stopped"
-                            out.reason = (f"watchdog: no sample from the robot for "
-                                          f"{silent_ns / 1e6:.1f} ms (> {b.watchdog_periods} "
-                                          f"periods) after t = "
-                                          f"{side.t0 + part.point * side.h:g} s; holding the "
-                                          "last command")
-                            break
-                    continue
-                k = side.point_of(stamp)
-                arrival, transport_ns = inbox.arrival(stamp)
-                if k < part.point:  # an old set completed late: not used
-                    inbox.discard(stamp)
-                    continue
-                while part.point < k and not part.done:  # samples of some periods missing
-                    gap += 1
-                    if not part.step():
+                # C: wait for a complete set, step through missing periods, step, publish
+                rc, j, o = inbox.controller_cycle(part.point, watchdog_ns, h_ns, set_spin_ns)
+                gap += int(o[4])
+                if j != part.point or rc == STOPPED:
+                    part.master.ran(j, rc == STOPPED)
+                if rc in (WAITED, SILENT):
+                    if side.node.peer_left():  # gone, not silent
+                        out.status = "stopped"
+                        out.reason = (f"the robot left at t = "
+                                      f"{side.t0 + part.point * side.h:g} s (its writers "
+                                      "and readers disappeared)")
                         break
-                if part.done:
-                    break
-                begin = monotonic_ns()
-                inbox.use(u, stamp)
-                part.set_inputs(u)
-                ok = part.step()
-                if ok:
-                    side.publish(part.point)
-                end = monotonic_ns()
-                if log.count < n:
-                    transport[log.count] = transport_ns
-                    response[log.count] = end - arrival
+                    if rc == SILENT:
+                        detected_after_ns = int(o[5])
+                        out.status = "stopped"
+                        out.reason = (f"watchdog: no sample from the robot for "
+                                      f"{o[5] / 1e6:.1f} ms (> {b.watchdog_periods} "
+                                      f"periods) after t = "
+                                      f"{side.t0 + part.point * side.h:g} s; holding the "
+                                      "last command")
+                        break
+                    continue
+                if o[0] and log.count < n:  # a set was used
+                    transport[log.count] = o[3]
+                    response[log.count] = o[2] - o[0]
+                    from_written[log.count] = o[6]
                     # "deadline" the tip's arrival, "wake" the set complete, "end" published:
                     # missed when the command left more than a period after the tip came
-                    log.add(arrival, begin, end)
-                if not ok:
+                    log.add(int(o[0]), int(o[1]), int(o[2]))
+                if rc == STOPPED:
                     out.status, out.reason = "stopped", str(part.failure.reason())
                     break
         side.node.close()  # at once: the robot sees the writers leave
@@ -150,7 +150,9 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         out.facts = {"response_p50_us": float(np.percentile(resp, 50)) if m else 0.0,
                      "response_p99_us": float(np.percentile(resp, 99)) if m else 0.0,
                      "response_max_us": float(resp.max()) if m else 0.0,
+                     **_percentiles("written_to_published", from_written[:m] / 1e3),
                      "rt": "not requested" if rt is None else rt.describe(),
+                     "set_spin_s": set_spin_ns / 1e9,
                      "side": "controller", "domain": side.node.domain,
                      "periods_without_samples": gap,
                      "late_commands": int(log.missed[:m].sum()),
@@ -164,3 +166,10 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
                      "topics": inbox.report(), "rejected": inbox.errors}
         result = part.result()
     return finish(result, log, out)
+
+
+def _percentiles(name: str, us: np.ndarray) -> dict[str, float]:
+    """``{name}_p50_us``, ``_p99_us`` and ``_max_us`` of ``us`` (0 when empty)."""
+    return {f"{name}_{key}_us": float(f(us)) if len(us) else 0.0
+            for key, f in (("p50", lambda x: np.percentile(x, 50)),
+                           ("p99", lambda x: np.percentile(x, 99)), ("max", np.max))}

@@ -15,16 +15,38 @@ configuration (:data:`LOOPBACK_CONFIG`: loopback interface, no multicast, the pe
 
 from __future__ import annotations
 
+import ctypes
 import os
 from pathlib import Path
 
 from .config import DdsBinding, TopicSpec
 from .messages import dds_type
 
-__all__ = ["DdsNode", "LOOPBACK_CONFIG", "use_loopback"]
+__all__ = ["DdsNode", "LOOPBACK_CONFIG", "use_loopback", "loaded_ddsc"]
 
 #: Cyclone DDS configuration for the loopback interface only
 LOOPBACK_CONFIG = Path(__file__).with_name("cyclonedds_loopback.xml")
+
+
+def loaded_ddsc() -> Path:
+    """The Cyclone DDS C library (``libddsc``) that the Python binding's C layer loaded into
+    this process (the one whose entities :class:`DdsNode` creates), from the process's
+    memory map.
+
+    Raises
+    ------
+    RuntimeError
+        When the binding is not loaded or the map shows no libddsc.
+    """
+    import cyclonedds._clayer  # noqa: F401 - loads libddsc
+
+    maps = Path("/proc/self/maps")
+    found = sorted({line.split()[-1] for line in maps.read_text().splitlines()
+                    if "libddsc" in line.rsplit("/", 1)[-1] and line.split()[-1].startswith("/")})
+    if len(found) != 1:
+        raise RuntimeError(f"libddsc mapped {len(found)} times ({found}); expected once, "
+                           "loaded by cyclonedds._clayer")
+    return Path(found[0])
 
 
 def use_loopback(env: dict[str, str] | None = None) -> dict[str, str]:
@@ -128,6 +150,30 @@ class DdsNode:
         if spec.deadline > 0:
             policies.append(Policy.Deadline(int(spec.deadline * 1e9)))
         return Qos(*policies)
+
+    # ------------------------------------------------------------------ for C
+    @property
+    def reader_refs(self) -> list[int]:
+        """The readers' DDS entity handles, in the order of :attr:`subscribed`."""
+        return list(self._rrefs)
+
+    @property
+    def writer_refs(self) -> list[int]:
+        """The writers' DDS entity handles, in the order of :attr:`published`."""
+        return list(self._wrefs)
+
+    @property
+    def waitset_ref(self) -> int:
+        """The wait set's entity handle (the readers' conditions attached)."""
+        return int(self.waitset._ref)
+
+    @staticmethod
+    def c_functions() -> tuple[int, int, int, int]:
+        """Addresses of ``dds_write``, ``dds_take``, ``dds_waitset_wait`` and ``dds_free`` in
+        the Cyclone DDS library the Python binding loaded (:func:`loaded_ddsc`)."""
+        lib = ctypes.CDLL(str(loaded_ddsc()))
+        return tuple(ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
+                     for f in ("dds_write", "dds_take", "dds_waitset_wait", "dds_free"))
 
     # ------------------------------------------------------------------ samples
     def write(self, index: int, data: bytes) -> None:

@@ -30,10 +30,12 @@ from ..realtime.clock import (
     raise_thread_priority,
     request_rt_priority,
     spin_ns,
+    within_period_ns,
 )
 from ..realtime.paced import interrupt_flag, with_timing
 from ..results import SimulationResult
 from .config import DdsBinding
+from .inbox import STOPPED
 from .side import LoopOutcome, Side
 
 __all__ = ["run_robot"]
@@ -43,7 +45,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
               stop_time: float | None = None, domain: int | None = None,
               parameters: Mapping[str, float] | None = None, rt_priority: int | None = None,
               lead: float = 0.05, realtime: bool = True,
-              spin: float = 0.0) -> SimulationResult:
+              spin: float = 0.0, command_wait: float | None = None) -> SimulationResult:
     """Run the robot side of ``system`` paced in real time over DDS.
 
     Parameters
@@ -62,6 +64,10 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
         Seconds before each deadline spent spinning on the clock instead of sleeping
         (:meth:`~ptczd_cosim.realtime.Pacer.wait`; 0: sleep to the deadline); at most the
         system's step.
+    command_wait : float, optional
+        Seconds after each deadline the period waits for its command when it is not in yet
+        (default: half the step; 0: never wait), at most the step. A command that comes
+        within it is used in its period; one that does not is late (the last one is held).
 
     Returns
     -------
@@ -76,10 +82,11 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
               parameters=parameters) as side, interrupt_flag() as stop, gc_held():
         side.initialize()
         spin_at = spin_ns(spin, side.h)
+        wait_ns = within_period_ns("command_wait", side.h / 2 if command_wait is None
+                                   else command_wait, side.h)
         raise_thread_priority(rt, 10)  # over the DDS threads (created at rt's level)
         part, inbox, b = side.part, side.inbox, side.binding
         n, h_ns = side.n_steps, side.h_ns
-        u = np.zeros(len(part.input_names))
         log = PeriodLog(n, side.h)
         late = np.zeros(n, dtype=bool)
         # start: the controller matched and its command for t0 in
@@ -98,18 +105,17 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                           f"domain {side.node.domain}?)")
             n_done = 0
         else:
-            inbox.use(u, first)
+            inbox.use(first)
             pacer = Pacer(side.h, monotonic_ns() + int(lead * 1e9))
             silent = 0
             n_done = 0
             for k in range(n):
                 deadline = pacer.deadline(k) if realtime else monotonic_ns()
-                wake = pacer.wait(k, spin_at) if realtime else deadline
+                # C: (paced: sleep to the deadline,) publish the outputs stamped t_k, take
+                wake = inbox.robot_begin(k, deadline, spin_at, realtime)
                 if stop:
                     out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
                     break
-                side.publish(k)
-                inbox.poll()
                 want = side.stamp(k)
                 if not realtime and k:  # lockstep: wait for this period's command
                     give_up = monotonic_ns() + b.watchdog_periods * h_ns
@@ -122,20 +128,17 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
                     if stop:  # the signal came while waiting: not a missing command
                         out.status, out.reason = "interrupted", f"interrupted ({stop.name})"
                         break
-                stamp = inbox.newest_complete_not_after(want) if k else None
-                if stamp is not None:
-                    inbox.use(u, stamp)  # the newest command not for a later period
-                fresh = k == 0 or stamp == want
+                # C: the newest command not for a later period, the inputs, one step
+                rc, fresh, end = inbox.robot_finish(k, deadline + wait_ns if realtime else 0)
+                part.master.ran(k + 1 if rc != STOPPED else k, rc == STOPPED)
                 if not fresh:
                     late[k] = True
                     silent += 1 if realtime else b.watchdog_periods
                 else:
                     silent = 0
-                part.set_inputs(u)
-                ok = part.step()
-                log.add(deadline, wake, monotonic_ns())
+                log.add(deadline, wake, end)
                 n_done = k + 1
-                if not ok:
+                if rc == STOPPED:
                     out.status, out.reason = "stopped", str(part.failure.reason())
                     break
                 if silent and side.node.peer_left():
@@ -154,6 +157,7 @@ def run_robot(system: str | Path, binding: str | Path | DdsBinding, *,
         out.facts = {"rt": "not requested" if rt is None else rt.describe(),
                      "side": "robot", "domain": side.node.domain,
                      "paced": bool(realtime), "spin_s": spin_at / 1e9,
+                     "command_wait_s": wait_ns / 1e9,
                      "commands_late": int(late[:n_done].sum()),
                      "loop_misses": int((late[:n_done] | log.missed[:n_done]).sum()),
                      "topics": inbox.report(), "rejected": inbox.errors}

@@ -78,9 +78,9 @@ class Side:
                 self.system, b.side(self.side), b.inputs(self.side), b.outputs(self.side),
                 stop_time=self.stop_time, fast="auto"))
             self.node = stack.enter_context(DdsNode(b, self.side, self.domain))
-            self.inbox = Inbox(self.node, b.frame_id, self.part.input_names)
+            self.inbox = Inbox(self.node, b.frame_id, self.part)
+            self.codecs = self.inbox.pub_codecs
             out_pos = {n: i for i, n in enumerate(self.part.output_names)}
-            self.codecs = [t.codec(b.frame_id) for t in self.node.published]
             self.out_index = [np.array([out_pos[s] for s in t.sources], dtype=np.intp)
                               for t in self.node.published]
         except BaseException:
@@ -103,6 +103,8 @@ class Side:
         self.h_ns = int(round(self.h * 1e9))
         self.t0 = opts.start_time
         self.n_steps = opts.n_steps(self.part.master.stop_time)
+        self.inbox.attach(self.h, self.t0,
+                          np.array([self.stamp(k) for k in range(self.n_steps + 1)], np.int64))
 
     def stamp(self, k: int) -> int:
         """The stamp of point ``k`` in ns: ``t_k = t0 + k h`` (the master's grid)."""
@@ -114,13 +116,8 @@ class Side:
 
     def publish(self, k: int) -> None:
         """Publish the side's outputs at its current point as the samples of point ``k``
-        (every sample encoded first, then written back to back: the set leaves together)."""
-        y = self.part.outputs()
-        stamp = self.stamp(k)
-        samples = [codec.encode(stamp, y[index])
-                   for codec, index in zip(self.codecs, self.out_index, strict=True)]
-        for i, data in enumerate(samples):
-            self.node.write(i, data)
+        (every sample composed first, then written back to back: the set leaves together)."""
+        self.inbox.publish(k)
 
     def wait_for_peer(self, until_ns: int, clock) -> bool:
         """Wait until every topic of the side is matched by the other side (or ``until_ns``
