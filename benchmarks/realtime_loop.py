@@ -9,7 +9,7 @@ transport delay (:func:`ptczd_cosim.realtime.run_split`: what the loop computes 
 sample arrives in its period). Printed, side by side:
 
 * the machine's load while the loop ran (load average and the busiest other processes: the
-  machine is shared);
+  machine is shared; on a virtual machine also the CPU time its host took from it, ``steal``);
 * each end's timing summary and the DDS counters;
 * ``misses``: the fraction of the robot's periods that missed their deadline (the period's
   work ended after the next deadline) or had no command of their own (the command for
@@ -124,11 +124,16 @@ def main(argv: list[str] | None = None) -> int:
                                        env=env, stdout=subprocess.PIPE,
                                        stderr=subprocess.STDOUT, text=True)
                 for side in ("robot", "controller")}
+        cpu0, t_cpu0 = psutil.cpu_times(), time.monotonic()
         time.sleep(min(5.0, args.stop_time / 2))
         print(f"load average {os.getloadavg()[0]:.2f} (2-core machine shared with other "
               f"work); busiest other processes: "
               f"{', '.join(busiest({os.getpid(), *(p.pid for p in ends.values())}))}")
         logs = {side: p.communicate(timeout=args.stop_time + 300)[0] for side, p in ends.items()}
+        cpu1, t_cpu1 = psutil.cpu_times(), time.monotonic()
+        steal = getattr(cpu1, "steal", 0.0) - getattr(cpu0, "steal", 0.0)
+        print(f"CPU time the hypervisor took from this VM while the loop ran (steal): "
+              f"{steal:.2f} s of {2 * (t_cpu1 - t_cpu0):.1f} core-s")
         for side, log in logs.items():
             print(f"--- {side} (exit {ends[side].returncode})")
             print(log.rstrip())
