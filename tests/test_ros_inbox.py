@@ -263,9 +263,11 @@ def test_a_set_that_never_completes_returns_to_python_within_a_period(binding):
     codec, k = inbox.codecs[0], iter(range(1, 10**6))
     node.on_wait = lambda: node.queue(0, codec.encode(next(k), np.zeros(len(codec.fields))))
     node.wait_limit = 5000
-    for set_spin in (0, 300_000):
+    for set_spin, due in ((0, False), (300_000, False), (300_000, True)):
         node.wait_calls = 0
         inbox.last_arrival_ns = time.monotonic_ns()
+        # due: as if a set had been used most of a period ago, the next one due (spin)
+        inbox.struct.last_tip_ns = time.monotonic_ns() - 900_000 if due else 0
         rc, j, out = inbox.controller_cycle(0, 10**12, 1_000_000, set_spin)
         assert (rc, j, int(out[0])) == (WAITED, 0, 0)
         assert 0 < node.wait_calls < node.wait_limit

@@ -67,9 +67,10 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
     rt_priority : int, optional
         Ask for ``SCHED_FIFO`` at this priority and locked memory.
     set_spin : float, optional
-        Seconds after a sample's arrival during which the loop takes again at once instead of
-        sleeping in its wait set, while the rest of a set comes in (default: 0.3 of the step;
-        0: always sleep), at most the step. With a spin the loop's thread runs 5 levels below
+        Seconds after a sample's arrival (the rest of a set coming in), and from that long
+        before to that long after the next set is due (a period after the last one's tip),
+        during which the loop takes again at once instead of sleeping in its wait set
+        (default: 0.3 of the step; 0: always sleep), at most the step. With a spin the loop's thread runs 5 levels below
         its DDS receive threads, so that they preempt it to deliver; without, 5 above.
 
     Returns

@@ -13,9 +13,10 @@ __all__ = ["register", "run"]
 def register(parser: argparse.ArgumentParser) -> None:
     register_common(parser, "controller")
     parser.add_argument("--set-spin", type=float, default=None, metavar="SECONDS",
-                        help="take again at once for SECONDS after a sample's arrival instead "
-                        "of sleeping, while the rest of a set comes in (default: 0.3 of the "
-                        "step; 0: always sleep; docs/guide/robot.rst)")
+                        help="take again at once instead of sleeping for SECONDS after a "
+                        "sample's arrival (the rest of a set coming in) and from SECONDS before "
+                        "to SECONDS after the next set is due (default: 0.3 of the step; 0: "
+                        "always sleep; docs/guide/robot.rst)")
 
 
 def run(args: argparse.Namespace) -> int:

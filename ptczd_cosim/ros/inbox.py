@@ -76,7 +76,7 @@ class _Loop(ctypes.Structure):
                 ("stamps", _p), ("n_pub", _i64), ("pub", _p), ("n_sub", _i64), ("sub", _p),
                 ("n_set", _i64), ("set", _p), ("inputs", _p), ("waitset", _i32),
                 ("last_arrival_ns", _i64), ("dds_error", _i64), ("fmi_status", _i64),
-                ("fmi_setter", _i64)]
+                ("fmi_setter", _i64), ("last_tip_ns", _i64)]
 
 
 @functools.lru_cache(maxsize=1)

@@ -122,6 +122,7 @@ typedef struct {
     int64_t dds_error;   /* the last negative DDS return code */
     int64_t fmi_status;  /* the status of a failed fmi2SetReal */
     int64_t fmi_setter;  /* which setter */
+    int64_t last_tip_ns; /* when the first topic's sample of the last set used was taken */
 } pt_loop;
 
 #define NONE INT64_MIN
@@ -422,8 +423,9 @@ enum {
 
 /* One cycle of the controller at point *j: wait (up to a period) for the oldest complete set not
  * older than *j, step through the points it skipped (gap), use it, step and publish the command
- * stamped with the new point. Within set_spin_ns of the last sample's arrival it takes again at
- * once instead of waiting (the rest of a set is on its way: a wake-up costs more than that).
+ * stamped with the new point. Within set_spin_ns of the last sample's arrival, and from set_spin_ns
+ * before the next set is due (a period after the last one's tip) to set_spin_ns after, it takes
+ * again at once instead of waiting (a wake-up from the wait set costs more than that).
  * out: [arrival, begin, end, transport, gap, silent, written to published (the command's
  * publication after the first topic's sample was written, on CLOCK_REALTIME)]; arrival 0 when
  * no set was used (a wait, or a stop while stepping through a gap). */
@@ -438,18 +440,26 @@ PT_EXPORT int pt_controller_cycle(pt_loop *L, int64_t *j, int64_t watchdog_ns, i
         if (stamp == NONE) {
             int64_t silent = now_ns(CLOCK_MONOTONIC) - L->last_arrival_ns;
             out[5] = silent;
-            if (silent >= 0 && silent < set_spin_ns && now_ns(CLOCK_MONOTONIC) - start <= h_ns)
-                continue; /* a set coming in: take again */
+            int64_t now = now_ns(CLOCK_MONOTONIC);
+            /* the next set is due a period after the last one's tip: from set_spin before */
+            int64_t due = L->last_tip_ns ? L->last_tip_ns + h_ns - set_spin_ns : INT64_MAX;
+            bool spin = (silent >= 0 && silent < set_spin_ns) /* a set coming in */
+                        || (now >= due && now <= due + 2 * set_spin_ns); /* one due */
+            /* back to the caller at least once a period (its Ctrl-C, the peer's leaving), also
+             * while samples come that never complete a set */
+            bool late = now - start > h_ns;
+            if (spin && !late) continue; /* take again at once */
             if (silent > watchdog_ns) return CYCLE_SILENT;
+            if (late) return CYCLE_WAITED;
             int64_t timeout = watchdog_ns - silent + 1;
-            int32_t n = L->wait(L->waitset, NULL, 0, timeout < h_ns ? timeout : h_ns);
+            if (timeout > h_ns) timeout = h_ns;
+            if (due > now && due - now < timeout) timeout = due - now; /* wake to spin */
+            int32_t n = L->wait(L->waitset, NULL, 0, timeout);
             if (n < 0) {
                 L->dds_error = n;
                 return CYCLE_DDS;
             }
-            /* back to the caller at least once a period (its Ctrl-C, the peer's leaving), also
-             * while samples come that never complete a set */
-            if (n == 0 || now_ns(CLOCK_MONOTONIC) - start > h_ns) return CYCLE_WAITED;
+            if (n == 0 && now_ns(CLOCK_MONOTONIC) < due) return CYCLE_WAITED;
             continue;
         }
         int64_t k = (int64_t)nearbyint(((double)stamp / 1e9 - L->t0) / L->h);
@@ -473,6 +483,7 @@ PT_EXPORT int pt_controller_cycle(pt_loop *L, int64_t *j, int64_t watchdog_ns, i
             (*j)++;
             if (pt_publish(L, L->stamps[*j]) < 0) return CYCLE_DDS;
         }
+        L->last_tip_ns = at[0];
         out[0] = at[0];
         out[1] = begin;
         out[2] = now_ns(CLOCK_MONOTONIC);
