@@ -70,8 +70,9 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         Seconds after a sample's arrival (the rest of a set coming in), and from that long
         before to that long after the next set is due (a period after the last one's tip),
         during which the loop takes again at once instead of sleeping in its wait set
-        (default: 0.3 of the step; 0: always sleep), at most the step. With a spin the loop's thread runs 5 levels below
-        its DDS receive threads, so that they preempt it to deliver; without, 5 above.
+        (default: 0.3 of the step; 0: always sleep), at most the step. With a spin the loop's
+        thread runs 5 levels below its DDS receive threads, so that they preempt it to
+        deliver; without, 5 above.
 
     Returns
     -------
@@ -148,9 +149,7 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         side.node.close()  # at once: the robot sees the writers leave
         m = log.count
         resp = response[:m] / 1e3
-        out.facts = {"response_p50_us": float(np.percentile(resp, 50)) if m else 0.0,
-                     "response_p99_us": float(np.percentile(resp, 99)) if m else 0.0,
-                     "response_max_us": float(resp.max()) if m else 0.0,
+        out.facts = {**_percentiles("response", resp),
                      **_percentiles("written_to_published", from_written[:m] / 1e3),
                      "rt": "not requested" if rt is None else rt.describe(),
                      "set_spin_s": set_spin_ns / 1e9,

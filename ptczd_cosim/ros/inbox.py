@@ -130,6 +130,8 @@ class Inbox:
         Of the subscribed topics.
     routes : list of Route
         Each subscribed topic's values into the inputs.
+    out_index : list of numpy.ndarray
+        Each published topic's values: their positions in the part's ``output_names``.
     inputs : numpy.ndarray
         The input vector :meth:`use` writes (and :meth:`set_inputs` gives the FMUs).
     """
@@ -182,7 +184,7 @@ class Inbox:
             s.rej_len = self._array(np.zeros(_N_REJECTED), np.int64)
         L.n_sub, L.sub = len(self.topics), ctypes.addressof(self._subs)
         out_pos = {name: i for i, name in enumerate(part.output_names)}
-        self._out_index = [np.array([out_pos[s] for s in t.sources], dtype=np.intp)
+        self.out_index = [np.array([out_pos[s] for s in t.sources], dtype=np.intp)
                            for t in node.published]
         self._pubs = (_Pub * max(1, len(node.published)))()
         self.pub_codecs = [t.codec(frame_id) for t in node.published]
@@ -218,7 +220,7 @@ class Inbox:
         self.stamps = np.ascontiguousarray(stamps, dtype=np.int64)
         L.stamps = self._array(self.stamps)
         slots = self.part.output_slots
-        for p, index in zip(self._pubs, self._out_index, strict=True):
+        for p, index in zip(self._pubs, self.out_index, strict=True):
             p.slot = self._array(slots[index], np.int64)
         n_comp = runner.struct.n_comp
         comps = (ctypes.c_void_p * max(n_comp, 1)).from_address(runner.struct.comp)

@@ -270,8 +270,9 @@ static int accept(pt_loop *L, pt_sub *s, const pt_info *info, const pt_container
         reject(s, c->usample, (int64_t)c->usample_size);
         return 0;
     }
-    if (stamp <= s->last_used || find(s, stamp) >= 0) {
-        s->counts[stamp == s->last_used || find(s, stamp) >= 0 ? C_DUPLICATE : C_LATE]++;
+    bool pending = find(s, stamp) >= 0;
+    if (stamp <= s->last_used || pending) {
+        s->counts[stamp == s->last_used || pending ? C_DUPLICATE : C_LATE]++;
         return 0;
     }
     int64_t at = s->count; /* kept sorted: after every older stamp */

@@ -80,9 +80,7 @@ class Side:
             self.node = stack.enter_context(DdsNode(b, self.side, self.domain))
             self.inbox = Inbox(self.node, b.frame_id, self.part)
             self.codecs = self.inbox.pub_codecs
-            out_pos = {n: i for i, n in enumerate(self.part.output_names)}
-            self.out_index = [np.array([out_pos[s] for s in t.sources], dtype=np.intp)
-                              for t in self.node.published]
+            self.out_index = self.inbox.out_index
         except BaseException:
             stack.close()
             raise
