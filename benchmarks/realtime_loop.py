@@ -28,8 +28,9 @@ The last three lines are ``misses=<fraction>``, ``p99_latency_us=<us>`` and
 ``e_rmse_ratio=<ratio>`` (targets of issue 28: at most 0.01, 500 and 2).
 
 Both ends ask for ``SCHED_FIFO`` and locked memory (``--rt-priority``, default 80; ``--no-rt``
-for normal scheduling) and the script prints what the OS granted. Needs the scenario's FMUs
-(``ptczd-cosim build`` or ``--fmu-dir``).
+for normal scheduling) and the script prints what the OS granted. Needs the ``bench`` extra
+(``pip install -e '.[bench]'``: cyclonedds, psutil) and builds the scenario's missing FMUs
+into ``--fmu-dir``.
 
 Run: python benchmarks/realtime_loop.py [--stop-time 30] [--fmu-dir fmus] [--rt-priority 80]
      [--no-rt] [--domain 42] [--keep DIR]
@@ -140,8 +141,12 @@ def main(argv: list[str] | None = None) -> int:
         results = {}
         for side in ends:
             path = out / f"{side}.npz"
-            results[side] = SimulationResult.from_npz(
-                path if path.exists() else out / f"{side}.failed.npz")
+            path = path if path.exists() else out / f"{side}.failed.npz"
+            if not path.exists():
+                print(f"the {side} end wrote no result (exit {ends[side].returncode}; its "
+                      "output is above): no measurement", file=sys.stderr)
+                return 3
+            results[side] = SimulationResult.from_npz(path)
         ref_robot, ref_controller = run_split(system, ROBOT, stop_time=args.stop_time)
 
     robot, controller = results["robot"], results["controller"]

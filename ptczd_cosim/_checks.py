@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
-__all__ = ["check_positive", "check_finite"]
+from .errors import PtczdError
+
+__all__ = ["check_positive", "check_finite", "require_extra"]
 
 
 def check_positive(name: str, value: float, unit: str) -> float:
@@ -27,3 +30,13 @@ def check_finite(name: str, value: float, unit: str) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{name} = {value!r}; expected a finite number {unit}")
     return v
+
+
+def require_extra(extra: str, purpose: str, *modules: str) -> None:
+    """Raise :class:`~.errors.PtczdError` (exit status 3: the work cannot be carried out here)
+    naming the missing ``modules``, ``purpose`` and the extra that installs them
+    (``pip install 'ptczd-cosim[extra]'``) unless every one of ``modules`` is importable."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise PtczdError(f"{purpose} needs {', '.join(missing)}, not installed here; install "
+                         f"it with: pip install 'ptczd-cosim[{extra}]'")

@@ -209,3 +209,31 @@ def test_cli_run_realtime_writes_timing_and_mcap(lissajous_models, tmp_path, cap
     err = capsys.readouterr().err
     assert "--spin: spin = 0.002 s; expected 0 <= spin <= the period 0.001 s" in err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_missing_ros_extra_is_named_before_any_work(lissajous_models, tmp_path, capsys,
+                                                    monkeypatch):
+    """Without the ``ros`` extra, ``robot``, ``controller`` and ``run --mcap`` end at once with
+    exit status 3 and one line naming the missing module and the extra to install, writing
+    nothing (not an internal error after a run)."""
+    import importlib.util
+
+    from ptczd_cosim.cli import main
+
+    real = importlib.util.find_spec
+    hidden = {"cyclonedds", "mcap", "mcap_ros2"}
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name in hidden else real(name, *a))
+    ssd = lissajous_models / "cdr_lissajous.ssd"
+    dds = lissajous_models / "dds" / "cdr_lissajous.toml"
+    out = tmp_path / "x.npz"
+    for side in ("robot", "controller"):
+        assert main([side, str(ssd), "--dds", str(dds), "--out", str(out)]) == 3
+        err = capsys.readouterr().err
+        assert (f"ptczd-cosim {side}: error: ptczd-cosim {side} (the DDS loop) needs "
+                "cyclonedds, not installed here; install it with: pip install "
+                "'ptczd-cosim[ros]'") in err
+    assert main(["run", str(ssd), "--out", str(out), "--mcap", str(tmp_path / "x.mcap"),
+                 "--dds", str(dds), "--no-progress"]) == 3
+    assert "--mcap needs mcap, mcap_ros2, not installed here" in capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / "x.mcap").exists()

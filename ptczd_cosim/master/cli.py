@@ -128,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     # until they are loaded and then told to leave them out of later collections (gc.freeze).
     gc.disable()
     try:
+        from .._checks import require_extra
         from .._io import check_output_file
         from ..errors import InputError
         from .simulation import simulate
@@ -149,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--spin: only with --realtime")
     if args.mcap is not None and args.dds is None:
         raise InputError("--mcap: needs --dds BINDING.toml (the topics and their fields)")
+    if args.mcap is not None:
+        require_extra("ros", "--mcap", "mcap", "mcap_ros2")
     mcap = None if args.mcap is None else check_output_file(args.mcap, (".mcap",))
     fast = {"fast": True, "python": False, "auto": "auto"}[args.engine]
     options = dict(

@@ -54,11 +54,15 @@ def run_side(args: argparse.Namespace, side: str) -> int:
     """Run one end; 0 when it reached the stop time, 1 when it stopped (watchdog, the other
     end left, a failed step), 130 when interrupted; bad input raises."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from .._checks import require_extra
     from .._io import check_output_file
     from ..master.cli import parse_params
     from ..realtime.clock import PeriodLog
     from .dds import use_loopback
 
+    require_extra("ros", f"ptczd-cosim {side} (the DDS loop)", "cyclonedds")
+    if args.mcap is not None:
+        require_extra("ros", "--mcap", "mcap", "mcap_ros2")
     use_loopback()
     out = check_output_file(args.out, (".csv", ".npz"))
     mcap = None if args.mcap is None else check_output_file(args.mcap, (".mcap",))

@@ -19,6 +19,7 @@ import ctypes
 import os
 from pathlib import Path
 
+from .._checks import require_extra
 from .config import DdsBinding, TopicSpec
 from .messages import dds_type
 
@@ -85,6 +86,7 @@ class DdsNode:
 
     def __enter__(self) -> DdsNode:
         use_loopback()
+        require_extra("ros", "a DDS endpoint", "cyclonedds")
         from cyclonedds import _clayer
         from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
         from cyclonedds.domain import DomainParticipant

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import require_extra
 from .._io import atomic_write, failed_name
 from ..results import SimulationResult
 from .config import DdsBinding
@@ -38,6 +39,7 @@ def _columns(result: SimulationResult, source: str, targets) -> str | None:
 def write_mcap(result: SimulationResult, binding: DdsBinding, path: str | Path) -> list[str]:
     """Write ``result`` as an MCAP file of ``binding``'s topics; the topics left out (no column
     in the result)."""
+    require_extra("ros", "an MCAP recording", "mcap", "mcap_ros2")
     from mcap_ros2.writer import Writer
 
     path = Path(path)
