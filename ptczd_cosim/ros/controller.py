@@ -90,9 +90,13 @@ def run_controller(system: str | Path, binding: str | Path | DdsBinding, *,
         side.initialize()
         set_spin_ns = within_period_ns("set_spin", 0.3 * side.h if set_spin is None
                                        else set_spin, side.h)
-        # the DDS threads were created at rt's level: a spinning loop below them, else above
+        # the DDS threads were created at rt's level: a spinning loop waits below them (they
+        # bring the samples it spins for) and steps and publishes above them (they would
+        # preempt it there); a loop that does not spin stays above them
         raise_thread_priority(rt, -5 if set_spin_ns else 5)
         part, inbox, b = side.part, side.inbox, side.binding
+        if set_spin_ns and rt is not None and rt.fifo:
+            inbox.set_priorities(min(99, rt.priority + 5), max(1, rt.priority - 5))
         n, h_ns = side.n_steps, side.h_ns
         log = PeriodLog(n, side.h)
         transport = np.zeros(n, dtype=np.int64)

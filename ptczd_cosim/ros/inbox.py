@@ -76,7 +76,8 @@ class _Loop(ctypes.Structure):
                 ("stamps", _p), ("n_pub", _i64), ("pub", _p), ("n_sub", _i64), ("sub", _p),
                 ("n_set", _i64), ("set", _p), ("inputs", _p), ("waitset", _i32),
                 ("last_arrival_ns", _i64), ("dds_error", _i64), ("fmi_status", _i64),
-                ("fmi_setter", _i64), ("last_tip_ns", _i64)]
+                ("fmi_setter", _i64), ("last_tip_ns", _i64), ("work_prio", _i32),
+                ("wait_prio", _i32)]
 
 
 @functools.lru_cache(maxsize=1)
@@ -261,6 +262,12 @@ class Inbox:
         L = self.struct
         raise FmiCallError(f"setting the inputs of setter {L.fmi_setter} failed (status "
                            f"{L.fmi_status})")
+
+    def set_priorities(self, work: int, wait: int) -> None:
+        """Run the controller's cycles at ``SCHED_FIFO`` priority ``work`` from a complete set
+        to its command's publication and at ``wait`` while waiting for the next (0: the
+        thread's priority left as it is)."""
+        self.struct.work_prio, self.struct.wait_prio = int(work), int(wait)
 
     def controller_cycle(self, j: int, watchdog_ns: int, h_ns: int,
                          set_spin_ns: int = 0) -> tuple[int, int, np.ndarray]:

@@ -20,6 +20,8 @@
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
+#include <sched.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -123,6 +125,8 @@ typedef struct {
     int64_t fmi_status;  /* the status of a failed fmi2SetReal */
     int64_t fmi_setter;  /* which setter */
     int64_t last_tip_ns; /* when the first topic's sample of the last set used was taken */
+    int32_t work_prio;   /* SCHED_FIFO priority from a complete set to the command published */
+    int32_t wait_prio;   /* and while waiting for the next set (0: both left as they are) */
 } pt_loop;
 
 #define NONE INT64_MIN
@@ -134,6 +138,14 @@ static int64_t now_ns(clockid_t clock) {
 }
 
 PT_EXPORT int64_t pt_monotonic_ns(void) { return now_ns(CLOCK_MONOTONIC); }
+
+/* the calling thread to SCHED_FIFO priority prio (0: unchanged) */
+static void set_fifo(int32_t prio) {
+    if (prio > 0) {
+        struct sched_param sp = {.sched_priority = prio};
+        pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+    }
+}
 
 /* ------------------------------------------------------------------ publishing */
 PT_EXPORT int pt_publish(pt_loop *L, int64_t stamp) {
@@ -422,6 +434,31 @@ enum {
     CYCLE_DDS = 6      /* a DDS call failed (dds_error) */
 };
 
+/* the periods up to k stepped (those without samples on the held inputs), the set of stamp
+ * used, one step, its command published: CYCLE_STEPPED, CYCLE_STOPPED (in the step),
+ * STOPPED_IN_GAP, CYCLE_DONE, CYCLE_INPUTS or CYCLE_DDS; out[1], out[2], out[4] and out[6] */
+#define STOPPED_IN_GAP 100
+static int controller_step(pt_loop *L, int64_t *j, int64_t k, int64_t stamp,
+                           const int64_t *at, int64_t *out) {
+    while (*j < k && *j < L->n_steps) { /* samples of some periods missing */
+        out[4]++;
+        if (L->run(L->runner, *j, *j + 1, L->n_steps)) return STOPPED_IN_GAP;
+        (*j)++;
+    }
+    if (*j >= L->n_steps) return CYCLE_DONE;
+    out[1] = now_ns(CLOCK_MONOTONIC);
+    pt_use(L, stamp);
+    if (pt_set_inputs(L) < 0) return CYCLE_INPUTS;
+    int stopped = L->run(L->runner, *j, *j + 1, L->n_steps);
+    if (!stopped) {
+        (*j)++;
+        if (pt_publish(L, L->stamps[*j]) < 0) return CYCLE_DDS;
+    }
+    out[2] = now_ns(CLOCK_MONOTONIC);
+    out[6] = stopped ? 0 : now_ns(CLOCK_REALTIME) - at[2];
+    return stopped ? CYCLE_STOPPED : CYCLE_STEPPED;
+}
+
 /* One cycle of the controller at point *j: wait (up to a period) for the oldest complete set not
  * older than *j, step through the points it skipped (gap), use it, step and publish the command
  * stamped with the new point. Within set_spin_ns of the last sample's arrival, and from set_spin_ns
@@ -470,27 +507,17 @@ PT_EXPORT int pt_controller_cycle(pt_loop *L, int64_t *j, int64_t watchdog_ns, i
             pt_discard(L, stamp);
             continue;
         }
-        while (*j < k && *j < L->n_steps) { /* samples of some periods missing */
-            out[4]++;
-            if (L->run(L->runner, *j, *j + 1, L->n_steps)) return CYCLE_STOPPED;
-            (*j)++;
-        }
-        if (*j >= L->n_steps) return CYCLE_DONE;
-        int64_t begin = now_ns(CLOCK_MONOTONIC);
-        pt_use(L, stamp);
-        if (pt_set_inputs(L) < 0) return CYCLE_INPUTS;
-        int stopped = L->run(L->runner, *j, *j + 1, L->n_steps);
-        if (!stopped) {
-            (*j)++;
-            if (pt_publish(L, L->stamps[*j]) < 0) return CYCLE_DDS;
-        }
+        /* from here to the command's publication above the DDS threads (which preempt a
+         * spinning wait), then back below them */
+        set_fifo(L->work_prio);
+        int rc = controller_step(L, j, k, stamp, at, out);
+        set_fifo(L->wait_prio);
+        if (rc == STOPPED_IN_GAP) return CYCLE_STOPPED;
+        if (rc != CYCLE_STEPPED && rc != CYCLE_STOPPED) return rc;
         L->last_tip_ns = at[0];
         out[0] = at[0];
-        out[1] = begin;
-        out[2] = now_ns(CLOCK_MONOTONIC);
         out[3] = at[1];
-        out[6] = stopped ? 0 : now_ns(CLOCK_REALTIME) - at[2];
-        return stopped ? CYCLE_STOPPED : CYCLE_STEPPED;
+        return rc;
     }
 }
 
