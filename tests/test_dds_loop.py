@@ -331,3 +331,57 @@ def test_ctrl_c_on_either_end_ends_both_with_their_data(loop, tmp_path, interrup
     assert f"the {interrupted} left" in reason
     assert SimulationResult.from_npz(tmp_path / f"{interrupted}.failed.npz").reason.startswith(
         "interrupted (SIGINT)")
+
+
+#: ROS 2's two QoS profiles a robot node publishes and subscribes with (rmw/qos_profiles.h):
+#: rmw_qos_profile_default (reliable, keep last 10) and rmw_qos_profile_sensor_data (best
+#: effort, keep last 5); both volatile, with no deadline
+ROS2_PROFILES = {"default": ("reliable", 10), "sensor_data": ("best_effort", 5)}
+
+
+def test_ros2_nodes_with_either_qos_profile_match_the_controller(loop):
+    """A robot node that publishes the tip and joint topics, and subscribes the commands, with
+    ROS 2's default or its sensor-data QoS is matched by the controller's readers and writer:
+    DDS's requested-offered rules as Cyclone DDS applies them (a requested deadline or a
+    reliable reader would refuse a publisher with ROS 2's default or sensor-data QoS)."""
+    from cyclonedds.core import Policy, Qos
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from cyclonedds.util import duration
+
+    from ptczd_cosim.ros.config import load_binding
+    from ptczd_cosim.ros.dds import DdsNode
+    from ptczd_cosim.ros.messages import dds_type
+    from ptczd_cosim.ssp import read_ssd
+
+    ssd, binding_path, domain = loop
+    binding = load_binding(binding_path, read_ssd(ssd))
+    with DdsNode(binding, "controller", domain) as node:
+        robot = DomainParticipant(domain)
+        ends = []
+        for reliability, depth in ROS2_PROFILES.values():
+            qos = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)) if reliability ==
+                      "reliable" else Policy.Reliability.BestEffort,
+                      Policy.History.KeepLast(depth), Policy.Durability.Volatile)
+            for spec in node.subscribed:
+                ends.append(DataWriter(robot, Topic(robot, spec.dds_name, dds_type(spec.msg)),
+                                       qos=qos))
+            for spec in node.published:
+                ends.append(DataReader(robot, Topic(robot, spec.dds_name, dds_type(spec.msg)),
+                                       qos=qos))
+        deadline = time.monotonic() + 10.0  # discovery on loopback takes well under a second
+
+        def counts():
+            return ([r.get_subscription_matched_status().current_count for r in node.readers],
+                    [w.get_publication_matched_status().current_count for w in node.writers])
+
+        n = len(ROS2_PROFILES)
+        while counts() != ([n] * len(node.readers), [n] * len(node.writers)):
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        assert counts() == ([n] * len(node.readers), [n] * len(node.writers)), (
+            f"matched (readers, writers): {counts()}; expected each by the {n} profiles")
+        del ends, robot
