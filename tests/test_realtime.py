@@ -4,6 +4,7 @@ against the whole system's."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -13,6 +14,14 @@ from ptczd_cosim.realtime import Pacer, PeriodLog, request_rt_priority, run_pace
 from ptczd_cosim.realtime.clock import monotonic_ns
 
 ROBOT = ("plant", "sensor", "enc_a", "enc_b")
+
+
+def _runnable_ns() -> int:
+    """This thread's time on a CPU plus its time ready on the run queue, in ns, from the
+    kernel's scheduler statistics (``/proc/self/task/<tid>/schedstat``)."""
+    with open(f"/proc/self/task/{threading.get_native_id()}/schedstat") as f:
+        on_cpu, run_delay, _ = f.read().split()
+    return int(on_cpu) + int(run_delay)
 
 
 def test_deadlines_stay_on_their_grid_after_an_overrun():
@@ -43,19 +52,22 @@ def test_deadlines_stay_on_their_grid_after_an_overrun():
 
 def test_a_spinning_wait_ends_at_its_deadline_never_before():
     """``Pacer.wait(k, spin_ns)``: sleeps to ``spin_ns`` before the deadline, spins the rest,
-    and returns at the deadline, never before it; the spin shows as CPU time of this thread
-    (a sleep would show none), and a past deadline returns at once."""
+    and returns at the deadline, never before it; the spin shows in the kernel's scheduler
+    statistics of this thread as time running or ready to run (a sleep shows neither), and a
+    past deadline returns at once."""
     period = 0.002
     spin = 1_500_000  # 1.5 ms of each 2 ms period: enough CPU to see above the clock's reads
     pacer = Pacer(period, monotonic_ns() + 1_000_000)
-    cpu0 = time.thread_time_ns()
+    busy0 = _runnable_ns()
     wakes = np.array([pacer.wait(k, spin) for k in range(20)])
-    cpu = time.thread_time_ns() - cpu0
+    busy = _runnable_ns() - busy0
     deadlines = np.array([pacer.deadline(k) for k in range(20)])
     assert np.all(wakes >= deadlines)
-    # SPIN_CPU: at least half of the 20 spins (30 ms) ran on the CPU; the sleeping waits of
-    # the test above use a few microseconds each
-    assert cpu > 0.5 * 20 * spin
+    # SPIN_CPU: the thread ran or was ready to run for at least half of the 20 spins (30 ms);
+    # the sleeping waits of the test above take a few microseconds each. Running and ready
+    # are counted together because a spinning thread that another process preempts (the DDS
+    # tests' SCHED_FIFO ends in the other test worker) waits on the run queue, still spinning
+    assert busy > 0.5 * 20 * spin
     late = pacer.deadline(10)  # long past
     before = monotonic_ns()
     assert pacer.wait(10, spin) >= before >= late
